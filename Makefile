@@ -1,0 +1,34 @@
+# The two commands of the README: `make run` and `make test`. Both create .venv and install
+# the toolkit with every extra on first use (constraints.txt pins the CPU build of torch).
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: setup run demo test lint bench clean
+
+$(STAMP): pyproject.toml constraints.txt
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip
+	$(BIN)/python -m pip install -c constraints.txt -e ".[all]"
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+run: $(STAMP)
+	$(BIN)/python -m harness run
+
+demo: $(STAMP)
+	$(BIN)/python -m exo_env.demo
+
+test: $(STAMP)
+	$(BIN)/python -m pytest
+
+lint: $(STAMP)
+	$(BIN)/ruff check .
+
+bench: $(STAMP)
+	$(BIN)/python -m harness bench
+
+clean:
+	rm -rf $(VENV) build *.egg-info
