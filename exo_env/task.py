@@ -1,0 +1,232 @@
+"""The optimisation task: admittance parameters in, the seed's fitness J (eq. 24) out.
+
+>>> import numpy as np
+>>> from exo_env import AdmittanceTask
+>>> task = AdmittanceTask("nominal")
+>>> task.bounds            # M_d, B_d, K_d
+array([[  0.1,  50. ],
+       [  1. , 100. ],
+       [ 10. , 150. ]])
+>>> J = task(np.array([[2.0, 12.0, 52.0], [0.1, 1.0, 10.0]]))   # one compiled batch call
+>>> run = task.rollout([2.0, 12.0, 52.0])                        # time series and metrics
+>>> passive = task.rollout(None)                                 # passive training
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import dynamics as D
+from .model import PackedScenarios, expand_admittance, simulate_batch, simulate_trace
+from .params import Scenario, Weights
+from .scenarios import get_scenario
+
+#: The seed's search box (§4.2): M_d (kg·m²), B_d (N·m·s/rad), K_d (N·m/rad).
+SEED_BOUNDS = np.array([[0.1, 50.0], [1.0, 100.0], [10.0, 150.0]])
+#: The seed's reported optimum (§4.2).
+SEED_OPTIMUM = np.array([2.0, 12.0, 52.0])
+PARAM_NAMES = ("M_d", "B_d", "K_d")
+JOINTS = ("hip", "knee")
+
+
+def metrics_from_accumulators(acc: np.ndarray, status: int) -> dict:
+    """Readable metrics of one finished episode from the kernel's accumulators."""
+    t_end = acc[D.M_T_END]
+    duration = max(t_end, 1e-12)
+    m = {
+        "J": float(acc[D.M_J]),
+        "J_error": float(acc[D.M_J_ERR] + acc[D.M_J_ERR + 1]),
+        "J_torque": float(acc[D.M_J_TRQ] + acc[D.M_J_TRQ + 1]),
+        "stable": bool(status != D.FAILED),
+        "t_end": float(t_end),
+    }
+    for j, joint in enumerate(JOINTS):
+        m[f"peak_T_int_{joint}"] = float(acc[D.M_MAX_ABS_T + j])
+        m[f"min_T_int_{joint}"] = float(acc[D.M_MIN_T + j])
+        m[f"max_T_int_{joint}"] = float(acc[D.M_MAX_T + j])
+        m[f"rms_T_int_{joint}"] = float(np.sqrt(acc[D.M_SQ_T + j] / duration))
+        m[f"rms_error_{joint}"] = float(np.sqrt(acc[D.M_SQ_E + j] / duration))
+        m[f"peak_error_{joint}"] = float(acc[D.M_MAX_ABS_E + j])
+        m[f"rms_inner_error_{joint}"] = float(np.sqrt(acc[D.M_SQ_INNER + j] / duration))
+        m[f"rms_tau_e_{joint}"] = float(np.sqrt(acc[D.M_SQ_TAU + j] / duration))
+        m[f"peak_torque_rate_{joint}"] = float(acc[D.M_MAX_RATE + j])
+    return m
+
+
+@dataclass(frozen=True)
+class Rollout:
+    """One simulated episode: time series (rows = time steps; columns hip, knee) and metrics.
+
+    Angles in rad, torques in N·m. ``q_d`` prescribed gait, ``q_r`` the admittance-shifted
+    reference, ``q_e`` the exoskeleton, ``q_h`` the wearer, ``q_int`` the wearer's intent;
+    ``T_int`` the interaction torque (seed's sign: load on the exoskeleton), ``tau_e`` the
+    actuator torque, ``tau_cmd`` the inner loop's command, ``delta_q`` = q_r − q_d, ``J`` the
+    running fitness.
+    """
+
+    params: np.ndarray | None
+    scenario: Scenario
+    t: np.ndarray
+    q_d: np.ndarray
+    q_r: np.ndarray
+    q_e: np.ndarray
+    q_h: np.ndarray
+    q_int: np.ndarray
+    T_int: np.ndarray
+    tau_e: np.ndarray
+    tau_cmd: np.ndarray
+    delta_q: np.ndarray
+    J: np.ndarray
+    metrics: dict = field(default_factory=dict)
+
+    @property
+    def active(self) -> bool:
+        return self.params is not None
+
+    @property
+    def stable(self) -> bool:
+        return self.metrics["stable"]
+
+    def to_frame(self):
+        """The time series as a pandas DataFrame (one column per signal and joint)."""
+        import pandas as pd
+
+        cols = {"t": self.t}
+        for name in ("q_d", "q_r", "q_e", "q_h", "q_int", "T_int", "tau_e", "tau_cmd", "delta_q"):
+            arr = getattr(self, name)
+            for j, joint in enumerate(JOINTS):
+                cols[f"{name}_{joint}"] = arr[:, j]
+        cols["J"] = self.J
+        return pd.DataFrame(cols)
+
+
+class AdmittanceTask:
+    """Tune the admittance (M_d, B_d, K_d) of the 2-DOF exoskeleton: minimise J.
+
+    Parameters
+    ----------
+    scenario : str, Scenario or a sequence of them
+        Who wears the exoskeleton (see ``exo_env.SCENARIOS``). With a sequence, J is the mean
+        over the scenarios — a robust tuning problem.
+    per_joint : bool
+        False: one (M_d, B_d, K_d) for both joints, as in the seed (3-D). True: hip and knee
+        each have their own — (M_d_hip, B_d_hip, K_d_hip, M_d_knee, B_d_knee, K_d_knee) (6-D).
+    weights : Weights, optional
+        ρ1, ρ2 of eq. 24 and the instability penalty; default :class:`Weights()`.
+    bounds : array (3, 2), optional
+        The search box per parameter kind; default the seed's.
+    """
+
+    def __init__(self, scenario="nominal", *, per_joint: bool = False,
+                 weights: Weights | None = None, bounds=None):
+        if isinstance(scenario, (str, Scenario)):
+            scenarios = [get_scenario(scenario)]
+        elif isinstance(scenario, Sequence) and len(scenario) > 0:
+            scenarios = [get_scenario(s) for s in scenario]
+        else:
+            raise ValueError("scenario must be a name, a Scenario or a non-empty sequence of them")
+        self.scenarios = tuple(scenarios)
+        self.per_joint = bool(per_joint)
+        self.weights = weights if weights is not None else Weights()
+        if not isinstance(self.weights, Weights):
+            raise TypeError(f"weights must be exo_env.Weights, got {type(self.weights).__name__}")
+        box = SEED_BOUNDS if bounds is None else np.asarray(bounds, dtype=float)
+        if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] <= 0) \
+                or np.any(box[:, 0] >= box[:, 1]):
+            raise ValueError(f"bounds must be a (3, 2) array of 0 < low < high, got {box!r}")
+        self.bounds = np.vstack([box, box]) if self.per_joint else box.copy()
+        self.names = (
+            tuple(f"{p}_{j}" for j in JOINTS for p in PARAM_NAMES) if self.per_joint
+            else PARAM_NAMES
+        )
+        self.dim = len(self.names)
+        self._packed = PackedScenarios(self.scenarios, self.weights)
+
+    def __repr__(self):
+        names = [s.name for s in self.scenarios]
+        return (f"AdmittanceTask(scenario={names if len(names) > 1 else names[0]!r}, "
+                f"per_joint={self.per_joint})")
+
+    # --- evaluation ---------------------------------------------------------------------------
+    def _validate(self, P) -> tuple[np.ndarray, bool]:
+        arr = np.asarray(P, dtype=float)
+        single = arr.ndim == 1
+        arr = np.atleast_2d(arr)
+        if arr.ndim != 2 or arr.shape[1] != self.dim:
+            raise ValueError(
+                f"parameters must have shape ({self.dim},) or (n, {self.dim}) for {self.names}, "
+                f"got {np.shape(P)}")
+        bad = ~np.isfinite(arr) | (arr <= 0)
+        if bad.any():
+            i, j = np.argwhere(bad)[0]
+            where = f"[{j}]" if single else f"[{i}, {j}]"
+            raise ValueError(
+                f"parameter {self.names[j]} (entry {where}) must be finite and > 0, "
+                f"got {arr[i, j]!r}")
+        return arr, single
+
+    def _run(self, arr):
+        n, s = arr.shape[0], len(self.scenarios)
+        adm = np.repeat(expand_admittance(arr), s, axis=0)
+        scen = np.tile(np.arange(s), n)
+        return simulate_batch(adm, self._packed, scen)
+
+    def __call__(self, P):
+        """J for parameter vectors P of shape (n, d) (returns (n,)) or (d,) (returns a float).
+        Always finite: unstable runs score the documented penalty (see :class:`Weights`)."""
+        arr, single = self._validate(P)
+        acc, _ = self._run(arr)
+        J = acc[:, D.M_J].reshape(arr.shape[0], len(self.scenarios)).mean(axis=1)
+        return float(J[0]) if single else J
+
+    def evaluate(self, P) -> list[dict]:
+        """The metrics of every parameter vector (per scenario for a robust task: a list of
+        lists)."""
+        arr, _ = self._validate(P)
+        acc, status = self._run(arr)
+        s = len(self.scenarios)
+        rows = [metrics_from_accumulators(a, st) for a, st in zip(acc, status)]
+        if s == 1:
+            return rows
+        return [rows[i * s:(i + 1) * s] for i in range(arr.shape[0])]
+
+    def rollout(self, params=None, *, scenario: int | str = 0) -> Rollout:
+        """Simulate one episode and keep its time series. ``params=None`` is passive training
+        (no admittance: the exoskeleton tracks q_d). ``scenario``: index or name within the
+        task's scenarios."""
+        index = self._scenario_index(scenario)
+        if params is None:
+            adm, active, p = np.ones(6), False, None
+        else:
+            arr, _ = self._validate(np.asarray(params, dtype=float).reshape(self.dim))
+            p = arr[0]
+            adm, active = expand_admittance(arr)[0], True
+        trace, acc, status = simulate_trace(adm, self._packed, index, active)
+
+        def pair(col):
+            return trace[:, col:col + 2].copy()
+
+        return Rollout(
+            params=p, scenario=self.scenarios[index], t=trace[:, D.T_TIME].copy(),
+            q_d=pair(D.T_QD), q_r=pair(D.T_QR), q_e=pair(D.T_QE), q_h=pair(D.T_QH),
+            q_int=pair(D.T_QI), T_int=pair(D.T_TINT), tau_e=pair(D.T_TAU),
+            tau_cmd=pair(D.T_CMD), delta_q=pair(D.T_DQ), J=trace[:, D.T_J].copy(),
+            metrics=metrics_from_accumulators(acc, status),
+        )
+
+    def passive(self) -> dict:
+        """Metrics of passive training on the (first) scenario."""
+        return self.rollout(None).metrics
+
+    def _scenario_index(self, scenario) -> int:
+        if isinstance(scenario, str):
+            names = [s.name for s in self.scenarios]
+            if scenario not in names:
+                raise ValueError(f"scenario {scenario!r} is not in this task; it has {names}")
+            return names.index(scenario)
+        if not 0 <= int(scenario) < len(self.scenarios):
+            raise ValueError(f"scenario index {scenario} out of range 0..{len(self.scenarios) - 1}")
+        return int(scenario)

@@ -1,0 +1,133 @@
+"""The methods a study can compare, and the one loop that runs any of them on a budget.
+
+The metaheuristics come from ``metaheuristics.ALGORITHMS`` and are driven through their ask/tell
+interface; ``ppo`` (Stable-Baselines3 PPO used as a black-box optimiser) lives in
+:mod:`harness.ppo`. Every method evaluates through an :class:`EvaluationLog`, which is the
+harness's own account of the run: it counts the evaluations (and refuses one beyond the budget),
+keeps the best point, and records every value so that the best-so-far curve, the evaluations to a
+target and the final best are computed the same way for every method rather than taken from each
+optimiser's own bookkeeping.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+RL_METHODS = ("ppo",)
+
+
+class BudgetExceeded(RuntimeError):
+    """A method asked for more evaluations than its budget: the run is invalid, not truncated."""
+
+
+class MethodError(ValueError):
+    """An unknown method or an option it does not have; the message lists the valid choices."""
+
+
+def available() -> dict[str, str]:
+    """Method name -> one-line summary, for ``harness list`` and for validating studies."""
+    import metaheuristics
+
+    summaries = {
+        name: _first_line(getattr(cls, "summary", "") or (cls.__doc__ or ""))
+        for name, cls in metaheuristics.ALGORITHMS.items()
+    }
+    from harness import ppo
+
+    summaries["ppo"] = ppo.SUMMARY
+    return summaries
+
+
+def check_options(method: str, options: dict[str, Any], pop_size: int) -> None:
+    """Raise MethodError if ``method`` is unknown or rejects ``options``, before any run starts."""
+    names = available()
+    if method not in names:
+        raise MethodError(f"unknown method {method!r}; valid choices: {', '.join(names)}")
+    if method == "ppo":
+        from harness import ppo
+
+        ppo.check_options(options)
+        return
+    import metaheuristics
+
+    try:  # constructing an optimiser is cheap and is where the package validates its options
+        metaheuristics.make(method, [(0.0, 1.0), (0.0, 1.0)], max_evals=pop_size,
+                            pop_size=pop_size, seed=0, **options)
+    except (TypeError, ValueError) as exc:
+        raise MethodError(f"method {method!r}: {exc}") from exc
+
+
+@dataclass
+class EvaluationLog:
+    """Every evaluation of one run, in order, with the budget enforced."""
+
+    evaluate: Any
+    budget: int
+
+    def __post_init__(self) -> None:
+        self._values: list[np.ndarray] = []
+        self.evaluations = 0
+        self.best = np.inf
+        self.best_x: np.ndarray | None = None
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        X = np.atleast_2d(np.asarray(X, dtype=float))
+        if self.evaluations + len(X) > self.budget:
+            raise BudgetExceeded(
+                f"asked for {len(X)} evaluations with {self.budget - self.evaluations} left "
+                f"of a budget of {self.budget}"
+            )
+        y = np.asarray(self.evaluate(X), dtype=float).reshape(-1)
+        if y.shape[0] != X.shape[0]:
+            raise ValueError(f"objective returned {y.shape[0]} values for {X.shape[0]} points")
+        self.evaluations += len(X)
+        self._values.append(y)
+        ranked = np.where(np.isnan(y), np.inf, y)  # NaN counts as the worst value, as in the methods
+        i = int(np.argmin(ranked))
+        if ranked[i] < self.best or self.best_x is None:
+            self.best, self.best_x = float(ranked[i]), X[i].copy()
+        return y
+
+    def best_so_far(self) -> np.ndarray:
+        """Best value after each evaluation (length = evaluations; NaN treated as +inf)."""
+        if not self._values:
+            return np.empty(0)
+        values = np.concatenate(self._values)
+        return np.minimum.accumulate(np.where(np.isnan(values), np.inf, values))
+
+
+def run(method: str, log: EvaluationLog, bounds: np.ndarray, *, pop_size: int, seed: int,
+        options: dict[str, Any]) -> None:
+    """Run ``method`` over ``bounds`` until it has spent ``log.budget`` evaluations through ``log``.
+
+    The caller owns the log, so a run that raises still tells how many evaluations it had used.
+    A method that stops short is not an error here: the count is stored and the report refuses
+    to compare such a run (see :func:`harness.stats.split_runs`).
+    """
+    if method == "ppo":
+        from harness import ppo
+
+        ppo.optimise(log, bounds, budget=log.budget, seed=seed, options=options)
+        return
+    import metaheuristics
+
+    optimiser = metaheuristics.make(method, bounds, max_evals=log.budget, pop_size=pop_size,
+                                    seed=seed, **options)
+    while not optimiser.done:
+        X = optimiser.ask()
+        if len(X) == 0:
+            raise RuntimeError(f"{method} asked for no points while not done")
+        optimiser.tell(log(X))
+    result = optimiser.result()
+    if int(result.nfev) != log.evaluations:
+        raise RuntimeError(
+            f"{method} reports nfev={result.nfev} but the harness counted {log.evaluations}"
+        )
+
+
+def _first_line(text: str) -> str:
+    text = (text or "").strip()
+    return text.splitlines()[0] if text else ""

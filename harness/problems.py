@@ -1,0 +1,328 @@
+"""What a study can be run on, described by picklable specs and built inside the worker.
+
+A :class:`ProblemSpec` is a name, a kind and plain options (strings, numbers, lists): it travels to
+a worker process or a Dask node as a few bytes, and :func:`build` turns it into a :class:`Problem`
+there. Objects with compiled kernels or C++ state are never pickled.
+
+Kinds and the names that make them (``python -m harness list`` prints the catalogue):
+
+``seed``
+    The seed paper's F1-F8 (``metaheuristics.benchmarks``): ``F1`` ... ``F8``. ``F1-shifted``
+    moves the optimum by a seeded random shift inside the box and ``F1-rotated`` also rotates it
+    (the origin-bias check of algorithms.md). Options: ``function``, ``dim``, ``shift``,
+    ``rotate``, ``instance`` (seed of the shift), ``target_tol``.
+``exo``
+    The exoskeleton admittance-tuning task (``exo_env.AdmittanceTask``): ``exo`` (nominal
+    scenario), ``exo-<scenario>`` for every scenario in ``exo_env.SCENARIOS``, ``exo-perjoint``
+    (6-D) and ``exo-robust`` (J averaged over all scenarios). Options: ``scenario`` (a name or a
+    list of names), ``per_joint``, ``weights``.
+``bbob``
+    The BBOB suite through the optional ``ioh`` package: ``bbob-f<fid>-i<instance>-d<dim>``.
+``python``
+    Your own objective: ``function = "package.module:name"`` and ``bounds = [[lo, hi], ...]``,
+    ``vectorized`` (default true: takes (n, d), returns (n,)), optional ``f_opt``.
+
+Targets (for success rates and evaluations-to-target) exist where the optimum is known:
+``f_opt + target_tol`` with ``target_tol = 1e-8`` by default; F3 has no target because its noise
+term makes "reaching the optimum" a matter of luck; the exoskeleton task has none (its optimum is
+unknown) unless a ``target`` option gives one.
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import json
+import re
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+KINDS = ("seed", "exo", "bbob", "python")
+
+# Options each kind accepts (beside "kind"); anything else is a typo the user should hear about.
+KIND_OPTIONS: dict[str, tuple[str, ...]] = {
+    "seed": ("function", "dim", "shift", "rotate", "instance", "target_tol", "target"),
+    "exo": ("scenario", "per_joint", "weights", "target"),
+    "bbob": ("fid", "instance", "dim", "target_tol", "target"),
+    "python": ("function", "bounds", "vectorized", "f_opt", "target_tol", "target"),
+}
+
+SEED_FUNCTIONS = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8")
+DEFAULT_TARGET_TOL = 1e-8
+_BBOB_NAME = re.compile(r"^bbob-f(\d+)-i(\d+)-d(\d+)$")
+
+
+class ProblemError(ValueError):
+    """A problem name or option that cannot be resolved; the message lists the valid choices."""
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """A problem as plain data: enough to rebuild it anywhere, and to compare two configurations."""
+
+    name: str
+    kind: str
+    options: dict[str, Any] = field(default_factory=dict)
+
+    def key(self) -> str:
+        """Canonical JSON of kind and options: equal keys build equal problems."""
+        return json.dumps({"kind": self.kind, "options": self.options}, sort_keys=True)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"name": self.name, "kind": self.kind, "options": dict(self.options)}
+
+
+@dataclass
+class Problem:
+    """A built problem: ``evaluate(X)`` maps an (n, d) array to n objective values (minimised)."""
+
+    name: str
+    bounds: np.ndarray
+    evaluate: Any
+    f_opt: float | None = None
+    target: float | None = None
+    description: str = ""
+
+    @property
+    def dim(self) -> int:
+        return int(self.bounds.shape[0])
+
+
+# --------------------------------------------------------------------------------------------
+# Names -> specs
+
+
+def catalogue() -> dict[str, str]:
+    """Every named problem with a one-line description (imports exo_env and the benchmarks)."""
+    from metaheuristics import benchmarks
+
+    lines: dict[str, str] = {}
+    for name in SEED_FUNCTIONS:
+        fn = benchmarks.get(name)
+        lines[name] = f"seed paper {name}, {fn.dim}-D: {_first_line(fn.description)}"
+    for name in SEED_FUNCTIONS:
+        lines[f"{name}-shifted"] = f"{name} with its optimum moved by a seeded shift (origin bias)"
+        lines[f"{name}-rotated"] = f"{name} shifted and rotated"
+    try:
+        import exo_env
+    except ImportError as exc:  # the task is still a name even if its package is broken here
+        lines["exo"] = f"exoskeleton admittance tuning (exo_env unavailable: {exc})"
+        return lines
+    lines["exo"] = "exoskeleton admittance tuning, nominal scenario, J minimised (3-D)"
+    for name, scenario in exo_env.SCENARIOS.items():
+        if name != "nominal":
+            lines[f"exo-{name}"] = f"exoskeleton task, scenario {name!r}: " + _first_line(
+                getattr(scenario, "description", "") or (type(scenario).__doc__ or "")
+            )
+    lines["exo-perjoint"] = "exoskeleton task, nominal, hip and knee tuned separately (6-D)"
+    lines["exo-robust"] = "exoskeleton task, J averaged over every scenario (robust tuning)"
+    lines["bbob-f<fid>-i<instance>-d<dim>"] = "a BBOB function through the optional ioh package"
+    return lines
+
+
+def resolve(name: str, custom: dict[str, dict[str, Any]] | None = None) -> ProblemSpec:
+    """The spec for a problem name: a study-defined ``[problem.NAME]`` table or a catalogue name."""
+    custom = custom or {}
+    if name in custom:
+        table = dict(custom[name])
+        kind = table.pop("kind", None)
+        if kind is None:
+            raise ProblemError(f"problem {name!r}: missing field 'kind'; valid kinds: {_csv(KINDS)}")
+        return check(ProblemSpec(name, kind, table))
+    if name in SEED_FUNCTIONS:
+        return check(ProblemSpec(name, "seed", {"function": name}))
+    base, _, variant = name.partition("-")
+    if base in SEED_FUNCTIONS and variant in ("shifted", "rotated"):
+        options = {"function": base, "shift": True, "rotate": variant == "rotated", "instance": 1}
+        return check(ProblemSpec(name, "seed", options))
+    if name == "exo":
+        return check(ProblemSpec(name, "exo", {"scenario": "nominal"}))
+    if name == "exo-perjoint":
+        return check(ProblemSpec(name, "exo", {"scenario": "nominal", "per_joint": True}))
+    if name == "exo-robust":
+        return check(ProblemSpec(name, "exo", {"scenario": list(_scenario_names())}))
+    if name.startswith("exo-"):
+        scenario = name[len("exo-") :]
+        if scenario in _scenario_names():
+            return check(ProblemSpec(name, "exo", {"scenario": scenario}))
+    match = _BBOB_NAME.match(name)
+    if match:
+        fid, instance, dim = (int(g) for g in match.groups())
+        return check(ProblemSpec(name, "bbob", {"fid": fid, "instance": instance, "dim": dim}))
+    choices = [*SEED_FUNCTIONS, "F<n>-shifted", "F<n>-rotated", "exo", "exo-perjoint", "exo-robust"]
+    choices += [f"exo-{s}" for s in _scenario_names() if s != "nominal"]
+    choices += ["bbob-f<fid>-i<instance>-d<dim>", *sorted(custom)]
+    raise ProblemError(f"unknown problem {name!r}; valid choices: {_csv(choices)}")
+
+
+def check(spec: ProblemSpec) -> ProblemSpec:
+    """Reject unknown kinds, unknown options and values that cannot work, naming them."""
+    where = f"problem {spec.name!r}"
+    if spec.kind not in KINDS:
+        raise ProblemError(f"{where}: field 'kind' is {spec.kind!r}; valid kinds: {_csv(KINDS)}")
+    allowed = KIND_OPTIONS[spec.kind]
+    for key in spec.options:
+        if key not in allowed:
+            raise ProblemError(
+                f"{where}: unknown option {key!r} for kind {spec.kind!r}; valid options: "
+                f"{_csv(allowed)}"
+            )
+    opts = spec.options
+    if spec.kind == "seed":
+        if opts.get("function") not in SEED_FUNCTIONS:
+            raise ProblemError(
+                f"{where}: field 'function' is {opts.get('function')!r}; valid choices: "
+                f"{_csv(SEED_FUNCTIONS)}"
+            )
+    elif spec.kind == "exo":
+        scenarios = opts.get("scenario", "nominal")
+        names = [scenarios] if isinstance(scenarios, str) else list(scenarios)
+        valid = _scenario_names()
+        for s in names:
+            if s not in valid:
+                raise ProblemError(
+                    f"{where}: field 'scenario' has {s!r}; valid choices: {_csv(valid)}"
+                )
+        if not names:
+            raise ProblemError(f"{where}: field 'scenario' is an empty list")
+    elif spec.kind == "bbob":
+        fid = opts.get("fid")
+        if not isinstance(fid, int) or not 1 <= fid <= 24:
+            raise ProblemError(f"{where}: field 'fid' is {fid!r}; valid choices: 1 ... 24")
+        for key in ("instance", "dim"):
+            value = opts.get(key)
+            if not isinstance(value, int) or value < 1:
+                raise ProblemError(f"{where}: field {key!r} must be a positive integer")
+    elif spec.kind == "python":
+        if not isinstance(opts.get("function"), str) or ":" not in opts["function"]:
+            raise ProblemError(f"{where}: field 'function' must be 'package.module:name'")
+        bounds = np.asarray(opts.get("bounds", []), dtype=float)
+        if bounds.ndim != 2 or bounds.shape[1] != 2 or not np.all(bounds[:, 0] < bounds[:, 1]):
+            raise ProblemError(f"{where}: field 'bounds' must be [[low, high], ...] with low < high")
+    return spec
+
+
+def _scenario_names() -> tuple[str, ...]:
+    try:
+        import exo_env
+    except ImportError:
+        return ("nominal",)
+    return tuple(getattr(exo_env, "SCENARIOS", {"nominal": None}))
+
+
+# --------------------------------------------------------------------------------------------
+# Specs -> problems (inside the worker)
+
+
+def build(spec: ProblemSpec, noise_seed: int | None = None) -> Problem:
+    """Build ``spec``; ``noise_seed`` seeds a noisy objective (F3) so that every run reproduces.
+
+    The exoskeleton task and imported objectives are built once per process and reused (their
+    numba kernels are compiled or loaded on first use, which must not happen once per run);
+    the benchmark functions are cheap and built per run so their noise starts from the run's seed.
+    """
+    if spec.kind == "seed":
+        return _build_seed(spec, noise_seed)
+    if spec.kind == "bbob":
+        return _build_bbob(spec)
+    return _build_cached(spec.name, spec.kind, spec.key())
+
+
+@functools.lru_cache(maxsize=32)
+def _build_cached(name: str, kind: str, key: str) -> Problem:
+    options = json.loads(key)["options"]
+    if kind == "exo":
+        return _build_exo(name, options)
+    return _build_python(name, options)
+
+
+def _build_seed(spec: ProblemSpec, noise_seed: int | None) -> Problem:
+    from metaheuristics import benchmarks
+
+    opts = spec.options
+    fn = benchmarks.get(opts["function"], dim=opts.get("dim"), seed=noise_seed)
+    if opts.get("shift") or opts.get("rotate"):
+        fn = benchmarks.shifted(fn, int(opts.get("instance", 1)), rotate=bool(opts.get("rotate")))
+    f_opt = float(fn.f_opt)
+    tol = opts.get("target_tol", None if opts["function"] == "F3" else DEFAULT_TARGET_TOL)
+    return Problem(
+        name=spec.name,
+        bounds=np.asarray(fn.bounds, dtype=float),
+        evaluate=fn,
+        f_opt=f_opt,
+        target=_target(opts, f_opt, tol),
+        description=_first_line(getattr(fn, "description", "")),
+    )
+
+
+def _build_exo(name: str, opts: dict[str, Any]) -> Problem:
+    import exo_env
+
+    scenario = opts.get("scenario", "nominal")
+    if isinstance(scenario, list):
+        scenario = tuple(scenario) if len(scenario) > 1 else scenario[0]
+    weights = opts.get("weights")
+    if isinstance(weights, list):
+        weights = tuple(weights)
+    task = exo_env.AdmittanceTask(scenario, per_joint=bool(opts.get("per_joint", False)),
+                                  weights=weights)
+    return Problem(
+        name=name,
+        bounds=np.asarray(task.bounds, dtype=float),
+        evaluate=task,
+        f_opt=None,
+        target=opts.get("target"),
+        description=f"exoskeleton admittance tuning ({scenario})",
+    )
+
+
+def _build_bbob(spec: ProblemSpec) -> Problem:
+    try:
+        import ioh
+    except ImportError as exc:
+        raise ProblemError(
+            f"problem {spec.name!r} needs the optional 'ioh' package (pip install ioh)"
+        ) from exc
+    opts = spec.options
+    fn = ioh.get_problem(opts["fid"], opts["instance"], opts["dim"], ioh.ProblemClass.BBOB)
+    f_opt = float(fn.optimum.y)
+
+    def evaluate(X: np.ndarray) -> np.ndarray:
+        return np.asarray(fn(np.asarray(X, dtype=float).tolist()), dtype=float)
+
+    bounds = np.column_stack([fn.bounds.lb, fn.bounds.ub]).astype(float)
+    return Problem(spec.name, bounds, evaluate, f_opt,
+                   _target(opts, f_opt, opts.get("target_tol", DEFAULT_TARGET_TOL)),
+                   f"BBOB f{opts['fid']} {fn.meta_data.name}, instance {opts['instance']}")
+
+
+def _build_python(name: str, opts: dict[str, Any]) -> Problem:
+    module_name, _, attr = opts["function"].partition(":")
+    fn = getattr(importlib.import_module(module_name), attr)
+    if opts.get("vectorized", True):
+        evaluate = fn
+    else:
+        def evaluate(X: np.ndarray) -> np.ndarray:
+            return np.array([fn(x) for x in np.atleast_2d(X)], dtype=float)
+    f_opt = opts.get("f_opt")
+    tol = opts.get("target_tol", DEFAULT_TARGET_TOL)
+    return Problem(name, np.asarray(opts["bounds"], dtype=float), evaluate, f_opt,
+                   _target(opts, f_opt, tol), opts["function"])
+
+
+def _target(opts: dict[str, Any], f_opt: float | None, tol: float | None) -> float | None:
+    if "target" in opts:
+        return float(opts["target"])
+    if f_opt is None or tol is None:
+        return None
+    return float(f_opt) + float(tol)
+
+
+def _first_line(text: str) -> str:
+    return (text or "").strip().splitlines()[0] if (text or "").strip() else ""
+
+
+def _csv(items) -> str:
+    return ", ".join(str(i) for i in items)

@@ -1,0 +1,188 @@
+"""The results folder of a study, written so that a kill at any moment loses nothing finished.
+
+``runs.jsonl`` is the store proper: one JSON line per finished run, appended (flushed and fsynced)
+by the one process that collects results, as soon as the run arrives. A kill can at worst leave a
+partial last line; it is ignored when reading and cut off before the next append, and the run it
+belonged to is simply run again (with the same seed, so with the same result). Lines are keyed by
+(problem, method, run); if a key appears twice (a failed run retried), the last line wins, so the
+tables never hold a duplicate.
+
+Everything else is derived from ``runs.jsonl`` and written atomically (temporary file, then
+``os.replace``): ``runs.csv`` and ``curves.csv`` here, the statistics and figures by
+:mod:`harness.report`. ``study.json`` holds the settings of the last ``run`` into the folder.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+RUN_COLUMNS = [
+    "study", "problem", "method", "run", "seed", "budget", "evaluations", "best", "best_x",
+    "status", "error", "wall_time_s", "pop_size", "dim", "target", "f_opt", "evals_to_target",
+    "options", "config_hash", "version", "commit", "timestamp",
+]
+CURVE_COLUMNS = ["study", "problem", "method", "run", "evaluations", "best"]
+DERIVED = ["runs.csv", "curves.csv", "summary.csv", "tests.csv", "leaderboard.csv",
+           "report.md", "paper_table2.csv", "figures", "iohprofiler"]
+
+Key = tuple[str, str, int]
+
+
+def key_of(record: dict[str, Any]) -> Key:
+    name = record["problem"]["name"] if isinstance(record["problem"], dict) else record["problem"]
+    return (name, record["method"], int(record["run"]))
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that readers see the old file or the new one, never half."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def atomic_write_csv(path: Path, frame: pd.DataFrame) -> None:
+    atomic_write_text(path, frame.to_csv(index=False, lineterminator="\n"))
+
+
+class Store:
+    """Read and append the runs of one study folder."""
+
+    LOG = "runs.jsonl"
+
+    def __init__(self, folder: str | os.PathLike):
+        self.folder = Path(folder)
+        self.log_path = self.folder / self.LOG
+
+    def exists(self) -> bool:
+        return self.log_path.exists()
+
+    # -- the log ---------------------------------------------------------------------------
+
+    def load(self) -> dict[Key, dict[str, Any]]:
+        """Every stored run, by key; a partial last line (from a kill) is ignored."""
+        if not self.log_path.exists():
+            return {}
+        data = self.log_path.read_bytes()
+        complete = data[: data.rfind(b"\n") + 1]
+        records: dict[Key, dict[str, Any]] = {}
+        for line in complete.splitlines():
+            if not line.strip():
+                continue
+            try:
+                record = json.loads(line)
+            except json.JSONDecodeError:  # cannot happen with one appending writer; be safe
+                continue
+            records[key_of(record)] = record
+        return records
+
+    def _cut_partial_line(self) -> None:
+        if not self.log_path.exists():
+            return
+        size = self.log_path.stat().st_size
+        if size == 0:
+            return
+        with open(self.log_path, "rb+") as handle:
+            handle.seek(-1, os.SEEK_END)
+            if handle.read(1) == b"\n":
+                return
+            data = self.log_path.read_bytes()
+            handle.truncate(data.rfind(b"\n") + 1)
+
+    def open_for_append(self) -> _Appender:
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self._cut_partial_line()
+        return _Appender(self.log_path)
+
+    def clear(self) -> None:
+        """``--fresh``: remove the stored runs and everything derived from them."""
+        for name in [self.LOG, "study.json", *DERIVED]:
+            path = self.folder / name
+            if path.is_dir():
+                shutil.rmtree(path)
+            elif path.exists():
+                path.unlink()
+
+    # -- derived files ---------------------------------------------------------------------
+
+    def write_settings(self, settings: dict[str, Any]) -> None:
+        atomic_write_text(self.folder / "study.json", json.dumps(settings, indent=2) + "\n")
+
+    def read_settings(self) -> dict[str, Any]:
+        path = self.folder / "study.json"
+        return json.loads(path.read_text()) if path.exists() else {}
+
+    def write_tables(self, records: Iterable[dict[str, Any]] | None = None) -> None:
+        """Rewrite runs.csv and curves.csv from the log (sorted, so independent of run order)."""
+        records = list((records if records is not None else self.load().values()))
+        runs, curves = tables(records)
+        atomic_write_csv(self.folder / "runs.csv", runs)
+        atomic_write_csv(self.folder / "curves.csv", curves)
+
+
+class _Appender:
+    """Appends whole lines, each flushed and fsynced before the next run is accepted."""
+
+    def __init__(self, path: Path):
+        self._handle = open(path, "a", encoding="utf-8")
+
+    def append(self, record: dict[str, Any]) -> None:
+        self._handle.write(json.dumps(record, sort_keys=True) + "\n")
+        self._handle.flush()
+        os.fsync(self._handle.fileno())
+
+    def close(self) -> None:
+        self._handle.close()
+
+    def __enter__(self) -> _Appender:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def tables(records: list[dict[str, Any]]) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """runs and curves as data frames, sorted by (problem, method, run)."""
+    rows, curve_rows = [], []
+    for rec in sorted(records, key=key_of):
+        problem, method, run = key_of(rec)
+        row = {col: rec.get(col) for col in RUN_COLUMNS}
+        row.update(problem=problem, options=json.dumps(rec.get("options", {}), sort_keys=True))
+        rows.append(row)
+        for evals, best in zip(rec.get("curve_evals", []), rec.get("curve_best", [])):
+            curve_rows.append({"study": rec.get("study"), "problem": problem, "method": method,
+                               "run": run, "evaluations": evals, "best": best})
+    runs = pd.DataFrame(rows, columns=RUN_COLUMNS)
+    curves = pd.DataFrame(curve_rows, columns=CURVE_COLUMNS)
+    return runs, curves
+
+
+def read_runs(folder: str | os.PathLike) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """The runs and curves of a study folder, from its log (or its CSVs if the log is gone)."""
+    store = Store(folder)
+    if store.exists():
+        return tables(list(store.load().values()))
+    folder = Path(folder)
+    if (folder / "runs.csv").exists():
+        curves_path = folder / "curves.csv"
+        curves = pd.read_csv(curves_path) if curves_path.exists() else pd.DataFrame(
+            columns=CURVE_COLUMNS)
+        return pd.read_csv(folder / "runs.csv", keep_default_na=False,
+                           na_values=["", "nan", "NaN"]), curves
+    raise FileNotFoundError(f"{str(folder)!r} holds no stored runs (no {Store.LOG} or runs.csv)")

@@ -1,0 +1,325 @@
+"""Study files: what is compared, on what, how often and with how many evaluations.
+
+A study is a TOML file in ``harness/studies/`` (referred to by its stem, e.g. ``default``) or any
+path. Its fields::
+
+    description = "one line shown by `harness list`"
+    seed = 2025                 # study seed; every run's seed is derived from it (seeding.py)
+    runs = 30                   # independent runs per problem x method
+    budget = 18030              # objective evaluations per run, the same for every method
+    pop_size = 30               # population of the metaheuristics
+    reference = "izoa"          # the method every other is tested against (default izoa)
+    methods = ["izoa", "zoa", "pso", "gwo", "woa", "random"]
+    problems = ["F1", "F2", "exo"]
+
+    [budgets]                   # optional per-problem budgets (still equal for every method)
+    exo = 3030
+
+    [options.izoa]              # optional per-method options, passed to metaheuristics.make
+    spiral_k = 1
+
+    [problem.exo-heavy]         # optional study-defined problems (see harness.problems)
+    kind = "exo"
+    scenario = ["nominal", "weak"]
+
+``methods``, ``problems``, ``runs`` and ``budget`` are required. Everything is checked before
+anything runs or is written: an unknown field, method, problem or option, a budget below the
+population, a missing field -- each is a :class:`StudyError` that names the field and the valid
+choices.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+from harness import methods as methods_mod
+from harness import problems as problems_mod
+from harness import seeding
+
+STUDIES_DIR = Path(__file__).parent / "studies"
+
+REQUIRED = ("methods", "problems", "runs", "budget")
+OPTIONAL = ("description", "seed", "pop_size", "reference", "budgets", "options", "problem",
+            "checkpoints_per_decade")
+DEFAULT_SEED = 2025
+DEFAULT_POP = 30
+DEFAULT_REFERENCE = "izoa"
+
+
+class StudyError(ValueError):
+    """A study that cannot be run as written; the message names the field and the valid choices."""
+
+
+@dataclass(frozen=True)
+class Study:
+    """A checked study. ``problems`` are resolved specs, in the order the file lists them."""
+
+    name: str
+    methods: tuple[str, ...]
+    problems: tuple[problems_mod.ProblemSpec, ...]
+    runs: int
+    budget: int
+    seed: int = DEFAULT_SEED
+    pop_size: int = DEFAULT_POP
+    reference: str = DEFAULT_REFERENCE
+    description: str = ""
+    budgets: dict[str, int] = field(default_factory=dict)
+    options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    custom_problems: dict[str, dict[str, Any]] = field(default_factory=dict)
+    checkpoints_per_decade: int = 10
+    source: str = ""
+
+    def budget_for(self, problem: str) -> int:
+        return int(self.budgets.get(problem, self.budget))
+
+    def settings(self) -> dict[str, Any]:
+        """The study as plain data (stored as study.json beside the runs)."""
+        return {
+            "name": self.name, "description": self.description, "seed": self.seed,
+            "runs": self.runs, "budget": self.budget, "budgets": dict(self.budgets),
+            "pop_size": self.pop_size, "reference": self.reference,
+            "methods": list(self.methods), "problems": [p.to_dict() for p in self.problems],
+            "options": self.options, "checkpoints_per_decade": self.checkpoints_per_decade,
+            "source": self.source,
+        }
+
+    def tasks(self) -> list[dict[str, Any]]:
+        """Every run of the study as a self-contained task (see :mod:`harness.worker`)."""
+        out = []
+        for spec in self.problems:
+            budget = self.budget_for(spec.name)
+            marks = checkpoints(budget, self.checkpoints_per_decade)
+            for method in self.methods:
+                for run in range(self.runs):
+                    config = run_config(self, spec, method, run)
+                    out.append({
+                        "study": self.name,
+                        "problem": spec.to_dict(),
+                        "method": method,
+                        "options": dict(self.options.get(method, {})),
+                        "run": run,
+                        "seed": config["seed"],
+                        "budget": budget,
+                        "pop_size": self.pop_size,
+                        "config": config,
+                        "config_hash": config_hash(config),
+                        "checkpoints": marks,
+                    })
+        return out
+
+
+def run_config(study: Study, spec: problems_mod.ProblemSpec, method: str, run: int) -> dict:
+    """What determines a run's result; a stored run is reused only if this is unchanged."""
+    return {
+        "problem": {"kind": spec.kind, "options": spec.options},
+        "method": method,
+        "options": dict(study.options.get(method, {})),
+        "budget": study.budget_for(spec.name),
+        "pop_size": study.pop_size,
+        "study_seed": study.seed,
+        "run": run,
+        "seed": seeding.run_seed(study.seed, spec.name, method, run),
+    }
+
+
+def config_hash(config: dict) -> str:
+    import hashlib
+
+    return hashlib.sha256(json.dumps(config, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def checkpoints(budget: int, per_decade: int = 10) -> list[int]:
+    """Evaluation counts at which curves are stored: log-spaced from 1, and the budget itself."""
+    n = max(2, int(math.ceil(math.log10(max(budget, 2)) * per_decade)) + 1)
+    marks = {int(round(10 ** (i / per_decade))) for i in range(n)}
+    return sorted(m for m in marks | {budget} if 1 <= m <= budget)
+
+
+# --------------------------------------------------------------------------------------------
+# Loading and checking
+
+
+def available_studies() -> dict[str, str]:
+    """Shipped study name -> its one-line description."""
+    out = {}
+    for path in sorted(STUDIES_DIR.glob("*.toml")):
+        try:
+            data = tomllib.loads(path.read_text())
+        except tomllib.TOMLDecodeError as exc:
+            out[path.stem] = f"(unreadable: {exc})"
+            continue
+        lines = str(data.get("description", "")).strip().splitlines()
+        out[path.stem] = lines[0] if lines else ""
+    return out
+
+
+def find_study_file(name_or_path: str) -> Path:
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise StudyError(f"study file {str(path)!r} does not exist")
+        return path
+    shipped = STUDIES_DIR / f"{name_or_path}.toml"
+    if shipped.is_file():
+        return shipped
+    raise StudyError(
+        f"unknown study {name_or_path!r}; valid choices: {', '.join(available_studies())} "
+        "(or a path to a .toml file)"
+    )
+
+
+def load(name_or_path: str = "default") -> Study:
+    """Read and check a study file (see the module docstring for its fields)."""
+    path = find_study_file(name_or_path)
+    try:
+        data = tomllib.loads(path.read_text())
+    except tomllib.TOMLDecodeError as exc:
+        raise StudyError(f"study file {str(path)!r} is not valid TOML: {exc}") from exc
+    return from_dict(data, name=path.stem, source=str(path))
+
+
+def from_dict(data: dict[str, Any], *, name: str, source: str = "") -> Study:
+    where = f"study {name!r}"
+    unknown = sorted(set(data) - set(REQUIRED) - set(OPTIONAL))
+    if unknown:
+        raise StudyError(
+            f"{where}: unknown field {unknown[0]!r}; valid fields: "
+            f"{', '.join(REQUIRED + OPTIONAL)}"
+        )
+    for key in REQUIRED:
+        if key not in data:
+            raise StudyError(f"{where}: missing field {key!r} (required: {', '.join(REQUIRED)})")
+    study = Study(
+        name=name,
+        methods=tuple(_str_list(data["methods"], where, "methods")),
+        problems=(),
+        runs=_int(data["runs"], where, "runs", minimum=1),
+        budget=_int(data["budget"], where, "budget", minimum=1),
+        seed=_int(data.get("seed", DEFAULT_SEED), where, "seed", minimum=0),
+        pop_size=_int(data.get("pop_size", DEFAULT_POP), where, "pop_size", minimum=1),
+        reference=str(data.get("reference", DEFAULT_REFERENCE)),
+        description=str(data.get("description", "")),
+        budgets={str(k): _int(v, where, f"budgets.{k}", minimum=1)
+                 for k, v in _table(data.get("budgets", {}), where, "budgets").items()},
+        options={str(k): dict(_table(v, where, f"options.{k}"))
+                 for k, v in _table(data.get("options", {}), where, "options").items()},
+        custom_problems={str(k): dict(_table(v, where, f"problem.{k}"))
+                         for k, v in _table(data.get("problem", {}), where, "problem").items()},
+        checkpoints_per_decade=_int(data.get("checkpoints_per_decade", 10), where,
+                                    "checkpoints_per_decade", minimum=1),
+        source=source,
+    )
+    names = _str_list(data["problems"], where, "problems")
+    return check(study, problem_names=names)
+
+
+def override(study: Study, *, methods: list[str] | None = None,
+             problems: list[str] | None = None, runs: int | None = None,
+             budget: int | None = None, seed: int | None = None) -> Study:
+    """Apply command-line flags to a study and check the result again.
+
+    ``--budget`` replaces the budget of every problem (per-problem budgets included), so the
+    methods still share one budget per problem.
+    """
+    where = f"study {study.name!r}"
+    changes: dict[str, Any] = {}
+    if methods:
+        changes["methods"] = tuple(methods)
+    if runs is not None:
+        changes["runs"] = _int(runs, where, "--runs", minimum=1)
+    if budget is not None:
+        changes["budget"] = _int(budget, where, "--budget", minimum=1)
+        changes["budgets"] = {}
+    if seed is not None:
+        changes["seed"] = _int(seed, where, "--seed", minimum=0)
+    names = problems or [p.name for p in study.problems]
+    return check(replace(study, **changes), problem_names=names)
+
+
+def check(study: Study, *, problem_names: list[str]) -> Study:
+    """Resolve problem names and check methods, options, budgets and the reference."""
+    where = f"study {study.name!r}"
+    if not study.methods:
+        raise StudyError(f"{where}: field 'methods' is empty")
+    if not problem_names:
+        raise StudyError(f"{where}: field 'problems' is empty")
+    for field_name, items in (("methods", study.methods), ("problems", problem_names)):
+        dupes = sorted({i for i in items if list(items).count(i) > 1})
+        if dupes:
+            raise StudyError(f"{where}: field {field_name!r} lists {dupes[0]!r} twice")
+    valid_methods = methods_mod.available()
+    for method in study.methods:
+        if method not in valid_methods:
+            raise StudyError(
+                f"{where}: field 'methods': unknown method {method!r}; valid choices: "
+                f"{', '.join(valid_methods)}"
+            )
+    for method in study.options:
+        if method not in valid_methods:
+            raise StudyError(
+                f"{where}: field 'options.{method}': unknown method; valid choices: "
+                f"{', '.join(valid_methods)}"
+            )
+    for method in study.methods:
+        try:
+            methods_mod.check_options(method, study.options.get(method, {}), study.pop_size)
+        except methods_mod.MethodError as exc:
+            raise StudyError(f"{where}: field 'options.{method}': {exc}") from exc
+    specs = []
+    for name in problem_names:
+        try:
+            specs.append(problems_mod.resolve(name, study.custom_problems))
+        except problems_mod.ProblemError as exc:
+            raise StudyError(f"{where}: field 'problems': {exc}") from exc
+    for name in study.budgets:
+        if name not in problem_names:
+            raise StudyError(
+                f"{where}: field 'budgets.{name}': not a problem of this study; valid choices: "
+                f"{', '.join(problem_names)}"
+            )
+    study = replace(study, problems=tuple(specs))
+    for spec in specs:
+        budget = study.budget_for(spec.name)
+        uses_population = [m for m in study.methods if m not in methods_mod.RL_METHODS]
+        if uses_population and budget < study.pop_size:
+            label = "budget" if spec.name not in study.budgets else f"budgets.{spec.name}"
+            raise StudyError(
+                f"{where}: field {label!r} is {budget}, below the population "
+                f"(pop_size = {study.pop_size}); a budget must be at least one population"
+            )
+    reference = study.reference
+    if reference not in study.methods:
+        if reference != DEFAULT_REFERENCE:
+            raise StudyError(
+                f"{where}: field 'reference' is {reference!r}, not one of the study's methods: "
+                f"{', '.join(study.methods)}"
+            )
+        study = replace(study, reference=study.methods[0])
+    return study
+
+
+def _int(value: Any, where: str, name: str, *, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise StudyError(f"{where}: field {name!r} must be an integer, got {value!r}")
+    if value < minimum:
+        raise StudyError(f"{where}: field {name!r} must be at least {minimum}, got {value}")
+    return value
+
+
+def _str_list(value: Any, where: str, name: str) -> list[str]:
+    if isinstance(value, str):
+        value = [value]
+    if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+        raise StudyError(f"{where}: field {name!r} must be a list of names, got {value!r}")
+    return list(value)
+
+
+def _table(value: Any, where: str, name: str) -> dict:
+    if not isinstance(value, dict):
+        raise StudyError(f"{where}: field {name!r} must be a table, got {value!r}")
+    return value

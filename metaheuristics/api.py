@@ -1,0 +1,108 @@
+"""The public entry points: ``ALGORITHMS``, ``make`` and ``minimize``."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from typing import Any
+
+import numpy as np
+from scipy.optimize import Bounds, OptimizeResult
+
+from .base import Optimizer, real_value
+from .gwo import GWO
+from .izoa import IZOA
+from .pso import PSO
+from .random_search import RandomSearch
+from .woa import WOA
+from .zoa import ZOA
+
+#: Method name -> optimiser class.
+ALGORITHMS: dict[str, type[Optimizer]] = {
+    cls.name: cls for cls in (IZOA, ZOA, PSO, GWO, WOA, RandomSearch)
+}
+
+
+def _algorithm(method: Any) -> type[Optimizer]:
+    key = method.lower() if isinstance(method, str) else method
+    if key not in ALGORITHMS:
+        raise ValueError(
+            f"unknown method {method!r}; valid methods are: {', '.join(sorted(ALGORITHMS))}"
+        )
+    return ALGORITHMS[key]
+
+
+def make(
+    method: str,
+    bounds: Sequence[Sequence[float]] | np.ndarray | Bounds,
+    *,
+    max_evals: int,
+    pop_size: int = 30,
+    seed: int | np.random.Generator | None = None,
+    **options: Any,
+) -> Optimizer:
+    """An ask/tell optimiser: ``ask()`` -> (k, d) points, ``tell(values)``, ``done``,
+    ``result()``.
+
+    ``method`` is a key of ``ALGORITHMS`` (case-insensitive); ``options`` are the method's own
+    (see ``ALGORITHMS[method].defaults``).
+    """
+    cls = _algorithm(method)
+    return cls(bounds, max_evals=max_evals, pop_size=pop_size, seed=seed, **options)
+
+
+def minimize(
+    fun: Callable[..., Any],
+    bounds: Sequence[Sequence[float]] | np.ndarray | Bounds,
+    method: str = "izoa",
+    *,
+    max_evals: int,
+    pop_size: int = 30,
+    seed: int | np.random.Generator | None = None,
+    vectorized: bool = False,
+    callback: Callable[[OptimizeResult], Any] | None = None,
+    **options: Any,
+) -> OptimizeResult:
+    """Minimise ``fun`` over the box ``bounds`` with exactly ``max_evals`` evaluations.
+
+    Parameters
+    ----------
+    fun : callable
+        ``fun(x)`` with x of shape (d,) returning a real number; with ``vectorized=True``,
+        ``fun(X)`` with X of shape (k, d) returning k values. NaN counts as +inf; a value that
+        is not a real number raises ``TypeError``.
+    bounds : sequence of (low, high) pairs, array (d, 2) or ``scipy.optimize.Bounds``
+    method : str
+        One of ``ALGORITHMS``: "izoa", "zoa", "pso", "gwo", "woa", "random".
+    max_evals, pop_size, seed, **options
+        As for :func:`make`.
+    callback : callable, optional
+        Called after every batch of evaluations with an ``OptimizeResult`` of the state so
+        far; returning True or raising ``StopIteration`` stops the run (``success`` False).
+
+    Returns
+    -------
+    scipy.optimize.OptimizeResult
+        x, fun, nfev, nit, success, message, history (array (k, 2) of (evaluations used,
+        best-so-far value) at every improvement and at the end), method, nan_count, max_evals.
+    """
+    if not callable(fun):
+        raise TypeError(f"fun must be callable, got {type(fun).__name__}")
+    optimizer = make(method, bounds, max_evals=max_evals, pop_size=pop_size, seed=seed, **options)
+    while not optimizer.done:
+        X = optimizer.ask()
+        if vectorized:
+            values = fun(X)
+        else:
+            values = [real_value(fun(x), i) for i, x in enumerate(X)]
+        optimizer.tell(values)
+        if callback is not None:
+            try:
+                stop = callback(optimizer.result()) is True
+            except StopIteration:
+                stop = True
+            if stop and not optimizer.done:
+                result = optimizer.result()
+                result.success = False
+                result.message = f"Stopped by the callback after {result.nfev} evaluations."
+                return result
+    return optimizer.result()

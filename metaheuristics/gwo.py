@@ -1,0 +1,65 @@
+"""Grey Wolf Optimizer (GWO).
+
+S. Mirjalili, S. M. Mirjalili, A. Lewis, "Grey Wolf Optimizer", Advances in Engineering
+Software 69:46-61, 2014, doi:10.1016/j.advengsoft.2013.12.007. Equation numbers are the
+paper's (section 3).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator
+
+import numpy as np
+
+from .base import Optimizer
+
+
+class GWO(Optimizer):
+    """Grey Wolf Optimizer (Mirjalili, Mirjalili & Lewis 2014).
+
+    The three best solutions found so far lead the pack (alpha, beta, delta). Per iteration
+    t = 1..T, for every wolf and each leader k, with r1, r2 ~ U(0, 1) per dimension:
+
+        a = 2 - 2 t / T                      (linearly from 2 to 0)
+        A = 2 a r1 - a,  C = 2 r2            (eqs 3.3, 3.4)
+        D_k = |C L_k - x|,  X_k = L_k - A D_k   (eqs 3.5, 3.6)
+        x = (X_1 + X_2 + X_3) / 3            (eq 3.7)
+
+    Positions are always replaced (no greedy step, as in the original). One evaluation per wolf
+    per iteration: T = ceil((max_evals - N) / N). No options.
+
+    Departures from the text: the leaders are the three best evaluations so far, kept as a
+    ranked archive (Mirjalili's code overwrites alpha without demoting the old alpha to beta);
+    points leaving the box are clipped, as in the original code.
+    """
+
+    name = "gwo"
+    summary = "Grey Wolf Optimizer (Mirjalili et al. 2014): alpha/beta/delta leaders, a 2 -> 0"
+    reference = (
+        "S. Mirjalili, S. M. Mirjalili, A. Lewis, Grey Wolf Optimizer, Advances in "
+        "Engineering Software 69:46-61, 2014"
+    )
+    min_pop_size = 3  # three leaders
+
+    def _search(self) -> Generator[np.ndarray, tuple[np.ndarray, np.ndarray], None]:
+        n, m = self.pop_size, self.dim
+        X, F = yield self._uniform(n)
+        leaders, leader_F = _three_best(X, F)
+        for t in range(1, self.max_iter + 1):
+            self.nit = t
+            a = 2 - 2 * t / self.max_iter
+            r1 = self.rng.random((3, n, m))
+            r2 = self.rng.random((3, n, m))
+            A = 2 * a * r1 - a  # eq 3.3
+            C = 2 * r2  # eq 3.4
+            L = leaders[:, None, :]  # (3, 1, m) against the (n, m) pack
+            D = np.abs(C * L - X)  # eq 3.5
+            X_k = L - A * D  # eq 3.6
+            X, F = yield X_k.mean(axis=0)  # eq 3.7
+            leaders, leader_F = _three_best(np.vstack([leaders, X]), np.concatenate([leader_F, F]))
+
+
+def _three_best(X: np.ndarray, F: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The three lowest-valued rows (stable: earlier rows win ties, so leaders persist)."""
+    order = np.argsort(F, kind="stable")[:3]
+    return X[order], F[order]
