@@ -117,6 +117,13 @@ def leg_matrices(m1, c1, i1, m2, c2, i2, l1, j1, j2, g, q1, q2, v1, v2):
 
 
 @njit(cache=True)
+def admittance_acceleration(delta_t, dq, dv, m_d, b_d, k_d):
+    """The admittance law (eq 2–4): M_d Δq̈ + B_d Δq̇ + K_d Δq = ΔT, solved for Δq̈, so that
+    Δq(s) = ΔT(s) / (M_d s² + B_d s + K_d)."""
+    return (delta_t - b_d * dv - k_d * dq) / m_d
+
+
+@njit(cache=True)
 def _cuffs(q1, q2, v1, v2, l1, r1, r2):
     """Positions, velocities and Jacobians of the thigh cuff (r1 from the hip) and the shank
     cuff (r2 from the knee). Returns the thigh cuff's (x, y, ẋ, ẏ, Jx1, Jy1) — its Jacobian has
@@ -198,8 +205,9 @@ def derivative(x, adm, sp, ref, active, dx, out):
 
     # --- admittance filter (eq 2-4) on the filtered sensor torque, ΔT_f = −T_f ---------------------
     if active:
-        dda1 = (-x[X_TF] - adm[1] * x[X_DV] - adm[2] * x[X_DQ]) / adm[0]
-        dda2 = (-x[X_TF + 1] - adm[4] * x[X_DV + 1] - adm[5] * x[X_DQ + 1]) / adm[3]
+        dda1 = admittance_acceleration(-x[X_TF], x[X_DQ], x[X_DV], adm[0], adm[1], adm[2])
+        dda2 = admittance_acceleration(
+            -x[X_TF + 1], x[X_DQ + 1], x[X_DV + 1], adm[3], adm[4], adm[5])
     else:
         dda1 = 0.0
         dda2 = 0.0

@@ -33,7 +33,12 @@ JOINTS = ("hip", "knee")
 
 
 def metrics_from_accumulators(acc: np.ndarray, status: int) -> dict:
-    """Readable metrics of one finished episode from the kernel's accumulators."""
+    """Readable metrics of one finished episode from the kernel's accumulators.
+
+    ``J`` is integrated with the state (RK4); the split ``J_error`` + ``J_torque``, the RMS
+    values and the peaks are sampled at the start of every 1 ms step (left Riemann sums, within
+    0.1 % of the integral).
+    """
     t_end = acc[D.M_T_END]
     duration = max(t_end, 1e-12)
     m = {
@@ -165,7 +170,7 @@ class AdmittanceTask:
             where = f"[{j}]" if single else f"[{i}, {j}]"
             raise ValueError(
                 f"parameter {self.names[j]} (entry {where}) must be finite and > 0, "
-                f"got {arr[i, j]!r}")
+                f"got {float(arr[i, j])!r}")
         return arr, single
 
     def _run(self, arr):

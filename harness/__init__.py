@@ -1,4 +1,6 @@
-"""Fair, reproducible comparative studies of optimisers: ``python -m harness run|report|list|export``.
+"""Fair, reproducible comparative studies of optimisers.
+
+The command line is ``python -m harness run|report|list|export`` (see :mod:`harness.cli`).
 
 The package is laid out along the path a study takes:
 

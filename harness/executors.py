@@ -100,7 +100,8 @@ class DaskExecutor:
                             else f"dask (LocalCluster, {self.workers} workers)")
 
     def run(self, tasks: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
-        from distributed import Client, LocalCluster, as_completed as dask_completed
+        from distributed import Client, LocalCluster
+        from distributed import as_completed as dask_completed
 
         cluster = None
         if self.scheduler:

@@ -85,7 +85,7 @@ class EvaluationLog:
             raise ValueError(f"objective returned {y.shape[0]} values for {X.shape[0]} points")
         self.evaluations += len(X)
         self._values.append(y)
-        ranked = np.where(np.isnan(y), np.inf, y)  # NaN counts as the worst value, as in the methods
+        ranked = np.where(np.isnan(y), np.inf, y)  # NaN ranks as the worst, as in the methods
         i = int(np.argmin(ranked))
         if ranked[i] < self.best or self.best_x is None:
             self.best, self.best_x = float(ranked[i]), X[i].copy()

@@ -40,7 +40,7 @@ DEFAULTS: dict[str, Any] = {
     "learning_rate": 3e-4,
     "ent_coef": 0.0,
     "clip_range": 0.2,
-    "log_std_init": -0.5,  # initial std ~0.6 in action units: spread over the box, not piled on its walls
+    "log_std_init": -0.5,  # std ~0.6 in action units: spread over the box, not on its walls
     "net_arch": [64, 64],
 }
 

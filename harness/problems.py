@@ -129,7 +129,8 @@ def resolve(name: str, custom: dict[str, dict[str, Any]] | None = None) -> Probl
         table = dict(custom[name])
         kind = table.pop("kind", None)
         if kind is None:
-            raise ProblemError(f"problem {name!r}: missing field 'kind'; valid kinds: {_csv(KINDS)}")
+            raise ProblemError(
+                f"problem {name!r}: missing field 'kind'; valid kinds: {_csv(KINDS)}")
         return check(ProblemSpec(name, kind, table))
     if name in SEED_FUNCTIONS:
         return check(ProblemSpec(name, "seed", {"function": name}))
@@ -200,7 +201,8 @@ def check(spec: ProblemSpec) -> ProblemSpec:
             raise ProblemError(f"{where}: field 'function' must be 'package.module:name'")
         bounds = np.asarray(opts.get("bounds", []), dtype=float)
         if bounds.ndim != 2 or bounds.shape[1] != 2 or not np.all(bounds[:, 0] < bounds[:, 1]):
-            raise ProblemError(f"{where}: field 'bounds' must be [[low, high], ...] with low < high")
+            raise ProblemError(
+                f"{where}: field 'bounds' must be [[low, high], ...] with low < high")
     return spec
 
 

@@ -8,9 +8,13 @@ from __future__ import annotations
 
 import functools
 import subprocess
-import tomllib
 from importlib import metadata
 from pathlib import Path
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 DISTRIBUTION = "exo-admittance-toolkit"
 _ROOT = Path(__file__).resolve().parent.parent

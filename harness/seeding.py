@@ -15,7 +15,7 @@ import numpy as np
 
 
 def stable_hash(text: str) -> int:
-    """A 32-bit hash of ``text`` that is identical across processes, machines and Python versions."""
+    """A 32-bit hash of ``text``, the same in every process, on every machine and Python."""
     return zlib.crc32(text.encode("utf-8"))
 
 
@@ -28,6 +28,6 @@ def run_seed(study_seed: int, problem: str, method: str, run: int) -> int:
 
 
 def child_seed(seed: int, purpose: int) -> int:
-    """A second, independent stream derived from a run's seed (e.g. ``purpose=1``: objective noise)."""
+    """An independent stream derived from a run's seed (``purpose=1``: objective noise)."""
     sequence = np.random.SeedSequence([int(seed), int(purpose)])
     return int(sequence.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))

@@ -130,7 +130,7 @@ class Store:
 
     def write_tables(self, records: Iterable[dict[str, Any]] | None = None) -> None:
         """Rewrite runs.csv and curves.csv from the log (sorted, so independent of run order)."""
-        records = list((records if records is not None else self.load().values()))
+        records = list(records if records is not None else self.load().values())
         runs, curves = tables(records)
         atomic_write_csv(self.folder / "runs.csv", runs)
         atomic_write_csv(self.folder / "curves.csv", curves)

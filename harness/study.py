@@ -22,6 +22,9 @@ path. Its fields::
     kind = "exo"
     scenario = ["nominal", "weak"]
 
+    checkpoints_per_decade = 10 # optional: resolution of the stored best-so-far curves
+    seed_table2 = false         # optional: add the seed paper's Table 2 beside ours in the report
+
 ``methods``, ``problems``, ``runs`` and ``budget`` are required. Everything is checked before
 anything runs or is written: an unknown field, method, problem or option, a budget below the
 population, a missing field -- each is a :class:`StudyError` that names the field and the valid
@@ -32,10 +35,14 @@ from __future__ import annotations
 
 import json
 import math
-import tomllib
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 from harness import methods as methods_mod
 from harness import problems as problems_mod
@@ -45,7 +52,7 @@ STUDIES_DIR = Path(__file__).parent / "studies"
 
 REQUIRED = ("methods", "problems", "runs", "budget")
 OPTIONAL = ("description", "seed", "pop_size", "reference", "budgets", "options", "problem",
-            "checkpoints_per_decade")
+            "checkpoints_per_decade", "seed_table2")
 DEFAULT_SEED = 2025
 DEFAULT_POP = 30
 DEFAULT_REFERENCE = "izoa"
@@ -72,6 +79,7 @@ class Study:
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
     custom_problems: dict[str, dict[str, Any]] = field(default_factory=dict)
     checkpoints_per_decade: int = 10
+    seed_table2: bool = False
     source: str = ""
 
     def budget_for(self, problem: str) -> int:
@@ -85,7 +93,7 @@ class Study:
             "pop_size": self.pop_size, "reference": self.reference,
             "methods": list(self.methods), "problems": [p.to_dict() for p in self.problems],
             "options": self.options, "checkpoints_per_decade": self.checkpoints_per_decade,
-            "source": self.source,
+            "seed_table2": self.seed_table2, "source": self.source,
         }
 
     def tasks(self) -> list[dict[str, Any]]:
@@ -212,6 +220,7 @@ def from_dict(data: dict[str, Any], *, name: str, source: str = "") -> Study:
                          for k, v in _table(data.get("problem", {}), where, "problem").items()},
         checkpoints_per_decade=_int(data.get("checkpoints_per_decade", 10), where,
                                     "checkpoints_per_decade", minimum=1),
+        seed_table2=_bool(data.get("seed_table2", False), where, "seed_table2"),
         source=source,
     )
     names = _str_list(data["problems"], where, "problems")
@@ -308,6 +317,12 @@ def _int(value: Any, where: str, name: str, *, minimum: int) -> int:
         raise StudyError(f"{where}: field {name!r} must be an integer, got {value!r}")
     if value < minimum:
         raise StudyError(f"{where}: field {name!r} must be at least {minimum}, got {value}")
+    return value
+
+
+def _bool(value: Any, where: str, name: str) -> bool:
+    if not isinstance(value, bool):
+        raise StudyError(f"{where}: field {name!r} must be true or false, got {value!r}")
     return value
 
 

@@ -37,7 +37,7 @@ def init_worker() -> None:
 
 
 def execute_in_worker(task: dict[str, Any]) -> dict[str, Any]:
-    """:func:`execute` for a process that exists to run tasks (a Dask worker): limit threads first."""
+    """:func:`execute` in a process that exists to run tasks (a Dask worker): threads first."""
     init_worker()
     return execute(task)
 

@@ -53,6 +53,12 @@ class IZOA(ZOA):
     spiral_k : float, default 1.0
         k of eq 19, not given in the seed. Public variable-spiral codes use 1 or 5; with 5, z
         reaches e^5 = 148 and A about 1e64, so the result relies on clipping to the box.
+    spiral_draw : "per_zebra" (default) or "per_dimension"
+        How often l, c2 and c3 of eqs 19-21 are drawn; the seed does not say. Default: once per
+        zebra, as WOA, whose spiral inspired eq 19, draws l once per whale (A is then one
+        spiral factor scaling the whole zebra); "per_dimension" draws them per coordinate, as
+        Mirjalili's sine-cosine code draws its r2, r3. The per-zebra reading is also the one
+        under which the seed's Table 2 results for F1 and F4 are approached.
     mutation_b : float, default 3.0
         b of eq 23, not given in the seed; 3 as in GAOT (Houck, Joines & Kay 1995).
     mutation_target : "S2" (default), "S1" or "both"
@@ -64,9 +70,10 @@ class IZOA(ZOA):
         the search box U - L (the usual scaling of a Lévy step); "position" uses the largest
         minus the smallest component of each zebra's x_P.
 
-    Readings where the seed is silent: l, c2, c3 and r are drawn per zebra and per dimension,
-    Ps and h once per zebra (pseudo-code line 10); the mutation acts on the S2 point clipped
-    to the box (Δ is a distance to the bound); the phases run herd-wide, as in ``ZOA``.
+    Readings where the seed is silent: r is drawn per zebra and per dimension, Ps and h once
+    per zebra (pseudo-code line 10), l, c2, c3 as ``spiral_draw`` says; the mutation acts on
+    the S2 point clipped to the box (Δ is a distance to the bound); the phases run herd-wide,
+    as in ``ZOA``.
     """
 
     name = "izoa"
@@ -86,6 +93,7 @@ class IZOA(ZOA):
         "spiral_defence": True,
         "mutation": True,
         "spiral_k": 1.0,
+        "spiral_draw": "per_zebra",
         "mutation_b": 3.0,
         "mutation_target": "S2",
         "levy_beta": 1.5,
@@ -98,6 +106,7 @@ class IZOA(ZOA):
         for switch in ("tent_init", "levy_foraging", "spiral_defence", "mutation"):
             self._check_flag(switch)
         self._check_number("spiral_k")
+        self._check_choice("spiral_draw", ("per_zebra", "per_dimension"))
         self._check_number("mutation_b", low=0.0, strict_low=True)
         self._check_choice("mutation_target", ("S2", "S1", "both"))
         # Mantegna's algorithm is defined for 0 < beta <= 2.
@@ -162,9 +171,10 @@ class IZOA(ZOA):
         Ps, AZ = self._strategy_draws(X)  # pseudo-code line 10
         I = self.rng.integers(1, 3, size=(n, 1))  # eq 9
         r = self.rng.random((n, m))
-        l = self.rng.uniform(-1.0, 1.0, (n, m))
-        c2 = self.rng.uniform(0.0, 2 * math.pi, (n, m))
-        c3 = self.rng.uniform(0.0, 2.0, (n, m))
+        shape = (n, 1) if self.spiral_draw == "per_zebra" else (n, m)
+        l = self.rng.uniform(-1.0, 1.0, shape)  # eq 19
+        c2 = self.rng.uniform(0.0, 2 * math.pi, shape)
+        c3 = self.rng.uniform(0.0, 2.0, shape)
         z = math.exp(self.spiral_k * math.cos(math.pi * (1 - progress)))  # eq 19
         A = np.exp(z * l) * np.cos(2 * math.pi * l)  # eq 19
         c1 = 2 * (1 - progress)

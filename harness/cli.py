@@ -1,0 +1,199 @@
+"""The command line: ``python -m harness run|report|list|export`` (and ``bench``, see below).
+
+``run [STUDY]`` runs a study (``default`` if none is named), skipping runs already stored in its
+folder, then writes the tables, figures and report. ``report DIR`` rebuilds them from the stored
+runs. ``list`` prints studies, problems and methods. ``export DIR --format iohprofiler`` writes
+the curves for IOHanalyzer.
+
+Exit status: 0 done; 1 the study ran but some runs failed (they are recorded and reported);
+2 nothing was done because a study field, a flag or the stored configuration is wrong -- the
+message names the field and the valid choices, and nothing is written.
+
+``bench`` is the hook of the performance issue: its implementation lives in ``harness/bench.py``
+(a module exposing ``main(argv) -> int``) and receives every argument after ``bench``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from harness import executors
+
+DEFAULT_STUDY = "default"
+
+
+def _names(values: list[str] | None) -> list[str] | None:
+    """``--methods a b`` and ``--methods a,b`` both give ["a", "b"]."""
+    if values is None:
+        return None
+    return [v for value in values for v in value.split(",") if v]
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
+
+
+def _nonnegative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be at least 0, got {value}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m harness",
+        description="Fair, reproducible comparative studies of optimisers on the exoskeleton "
+                    "admittance-tuning task and benchmark functions.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    sub.required = True
+
+    run = sub.add_parser("run", help="run a study (default: 'default') and write its report")
+    run.add_argument("study", nargs="?", default=DEFAULT_STUDY,
+                     help="a study in harness/studies (see `list`) or a path to a .toml file")
+    run.add_argument("--methods", nargs="+", metavar="METHOD",
+                     help="only these methods (space- or comma-separated)")
+    run.add_argument("--problems", nargs="+", metavar="PROBLEM",
+                     help="only these problems (space- or comma-separated)")
+    run.add_argument("--runs", type=_positive_int, help="runs per problem x method")
+    run.add_argument("--budget", type=_positive_int,
+                     help="evaluations per run, for every problem and method")
+    run.add_argument("--seed", type=_nonnegative_int, help="the study seed")
+    run.add_argument("--executor", choices=executors.EXECUTORS, default=None,
+                     help="where runs execute (default: process)")
+    run.add_argument("--workers", type=_positive_int,
+                     help="worker processes (default: the number of cores)")
+    run.add_argument("--scheduler", metavar="ADDRESS",
+                     help="submit to an existing Dask scheduler, e.g. tcp://host:8786 "
+                          "(implies --executor dask)")
+    run.add_argument("--out", metavar="DIR", help="results folder (default: results/<study>)")
+    run.add_argument("--fresh", action="store_true",
+                     help="discard the runs stored in the results folder and start over")
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+    report = sub.add_parser("report", help="rebuild tables, figures and report.md from a folder")
+    report.add_argument("folder", metavar="DIR")
+
+    lister = sub.add_parser("list", help="list studies, problems and methods")
+    lister.add_argument("what", nargs="?", choices=("studies", "problems", "methods"))
+
+    export = sub.add_parser("export", help="export stored curves for other tools")
+    export.add_argument("folder", metavar="DIR")
+    export.add_argument("--format", choices=("iohprofiler",), required=True)
+    export.add_argument("--out", metavar="DIR", help="default: DIR/iohprofiler")
+
+    bench = sub.add_parser("bench", help="performance figures (implemented in harness/bench.py)",
+                           add_help=False)
+    bench.add_argument("args", nargs=argparse.REMAINDER)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["bench"]:  # everything after `bench` belongs to harness.bench
+        return _bench(argv[1:])
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse has printed the message naming the flag
+        return int(exc.code or 0)
+    handler = {"run": _run, "report": _report, "list": _list, "export": _export}[args.command]
+    return handler(args)
+
+
+def _fail(message: str) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return 2
+
+
+def _run(args: argparse.Namespace) -> int:
+    from harness import study as study_mod
+    from harness.runner import ConfigChanged, run_study
+
+    executor = args.executor
+    if args.scheduler:
+        if executor not in (None, "dask"):
+            return _fail(f"--scheduler needs --executor dask (got --executor {executor}); "
+                         f"valid choices with --scheduler: dask")
+        executor = "dask"
+    executor = executor or "process"
+    try:
+        study = study_mod.load(args.study)
+        study = study_mod.override(study, methods=_names(args.methods),
+                                   problems=_names(args.problems), runs=args.runs,
+                                   budget=args.budget, seed=args.seed)
+    except study_mod.StudyError as exc:
+        return _fail(str(exc))
+    out = Path(args.out) if args.out else Path("results") / study.name
+    try:
+        outcome = run_study(study, out, executor=executor, workers=args.workers,
+                            scheduler=args.scheduler, fresh=args.fresh,
+                            progress=not args.no_progress)
+    except ConfigChanged as exc:
+        return _fail(str(exc))
+    print(f"{study.name}: {outcome.planned} runs ({outcome.skipped} already stored, "
+          f"{outcome.executed} run now, {outcome.failed} failed) in {outcome.wall_time_s:.1f} s; "
+          f"report: {outcome.folder / 'report.md'}")
+    return 1 if outcome.failed else 0
+
+
+def _report(args: argparse.Namespace) -> int:
+    from harness import report
+
+    try:
+        path = report.build(args.folder)
+    except (FileNotFoundError, report.ReportError) as exc:
+        return _fail(str(exc))
+    print(f"report: {path}")
+    return 0
+
+
+def _list(args: argparse.Namespace) -> int:
+    from harness import methods, problems, study
+
+    sections = []
+    if args.what in (None, "studies"):
+        sections.append(("studies (python -m harness run NAME)", study.available_studies()))
+    if args.what in (None, "problems"):
+        sections.append(("problems (--problems NAME ...)", problems.catalogue()))
+    if args.what in (None, "methods"):
+        sections.append(("methods (--methods NAME ...)", methods.available()))
+    for title, items in sections:
+        print(f"{title}:")
+        width = max(len(k) for k in items) if items else 0
+        for name, line in items.items():
+            print(f"  {name:<{width}}  {line}")
+        print()
+    return 0
+
+
+def _export(args: argparse.Namespace) -> int:
+    from harness import export
+
+    try:
+        path = export.export(args.folder, fmt=args.format, out=args.out)
+    except FileNotFoundError as exc:
+        return _fail(str(exc))
+    print(f"exported to {path}")
+    return 0
+
+
+def _bench(argv: list[str]) -> int:
+    import importlib
+    import importlib.util
+
+    if importlib.util.find_spec("harness.bench") is None:
+        return _fail("`harness bench` is not implemented yet (issue 5: harness/bench.py "
+                     "providing main(argv) -> int)")
+    return int(importlib.import_module("harness.bench").main(argv) or 0)

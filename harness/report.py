@@ -1,0 +1,278 @@
+"""Tables, figures and report.md, rebuilt from a study folder's stored runs alone.
+
+``python -m harness report DIR`` and the end of ``harness run`` both call :func:`build`; nothing
+here depends on the process that ran the study, so a report can be rebuilt (or re-styled) at any
+time from ``runs.jsonl`` (or, failing that, ``runs.csv`` and ``curves.csv``).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pandas as pd
+
+from harness import paper, plots, stats
+from harness.store import Store, atomic_write_csv, atomic_write_text, read_runs
+
+
+class ReportError(RuntimeError):
+    """The stored runs cannot be compared fairly (e.g. two budgets on one problem)."""
+
+
+def build(folder: str | Path) -> Path:
+    """Write summary.csv, tests.csv, leaderboard.csv, figures/ and report.md into ``folder``."""
+    folder = Path(folder)
+    runs, curves = read_runs(folder)
+    settings = Store(folder).read_settings()
+    if runs.empty:
+        raise ReportError(f"{str(folder)!r} holds no runs yet")
+    _check_equal_budgets(runs)
+    methods = _ordered(settings.get("methods", []), runs["method"])
+    problems = _ordered([p["name"] for p in settings.get("problems", [])], runs["problem"])
+    reference = settings.get("reference")
+    if reference not in methods:
+        reference = "izoa" if "izoa" in methods else methods[0]
+
+    usable, failed, refused = stats.split_runs(runs)
+    summary = stats.summary(usable, runs)
+    summary = _sort(summary, problems, methods)
+    pairs = _sort(stats.pairwise(usable, reference), problems, methods)
+    wtl = stats.win_tie_loss(pairs)
+    fried = stats.friedman(usable, methods)
+    lb_settings = {
+        "study": settings.get("name", folder.name), "runs": settings.get("runs", ""),
+        "budget": _budgets_text(runs), "pop_size": settings.get("pop_size", ""),
+        "seed": settings.get("seed", ""), "reference": reference,
+        "version": _first_text(runs["version"]), "commit": _first_text(runs["commit"]),
+    }
+    board = stats.leaderboard(usable, wtl, fried, methods, reference, lb_settings)
+
+    atomic_write_csv(folder / "summary.csv", summary)
+    atomic_write_csv(folder / "tests.csv", stats.tests_table(pairs, wtl, fried, reference))
+    atomic_write_csv(folder / "leaderboard.csv", board)
+
+    figures = folder / "figures"
+    figures.mkdir(exist_ok=True)
+    f_opt = {p: _first_float(runs.loc[runs["problem"] == p, "f_opt"]) for p in problems}
+    usable_keys = set(zip(usable["problem"], usable["method"], usable["run"].astype(int)))
+    curve_keys = zip(curves["problem"], curves["method"], curves["run"].astype(int))
+    good_curves = curves[[k in usable_keys for k in curve_keys]]
+    convergence = {p: plots.convergence(good_curves, p, methods, f_opt[p],
+                                        figures / f"convergence_{plots.safe_name(p)}.png")
+                   for p in problems}
+    boxes = plots.final_boxplots(usable, problems, methods, figures / "final_values.png")
+    cd = plots.critical_difference(fried["ranks"], fried["posthoc"],
+                                   figures / "critical_difference.png")
+
+    table2 = None
+    if settings.get("seed_table2"):
+        table2 = seed_table2(summary, methods)
+        atomic_write_csv(folder / "paper_table2.csv", table2)
+
+    text = _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried,
+                     board, reference, methods, problems, convergence, boxes, cd, table2)
+    atomic_write_text(folder / "report.md", text)
+    return folder / "report.md"
+
+
+# --------------------------------------------------------------------------------------------
+
+
+def seed_table2(summary: pd.DataFrame, methods: list[str]) -> pd.DataFrame:
+    """The seed's Table 2 layout (best, mean, std per function), its numbers beside ours."""
+    rows = []
+    for function, published in paper.TABLE2.items():
+        for statistic, index in (("best", 0), ("mean", 1), ("std", 2)):
+            row = {"function": function, "statistic": statistic}
+            for method in methods:
+                if method in published:
+                    row[f"{method} (seed)"] = published[method][index]
+                sel = summary[(summary["problem"] == function) & (summary["method"] == method)]
+                row[f"{method} (ours)"] = float(sel[statistic].iloc[0]) if len(sel) else math.nan
+            rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _check_equal_budgets(runs: pd.DataFrame) -> None:
+    for problem, sel in runs.groupby("problem"):
+        budgets = sorted(set(sel["budget"].astype(int)))
+        if len(budgets) > 1:
+            raise ReportError(
+                f"problem {problem!r} has runs with different budgets {budgets}: the methods "
+                "would not be compared at equal budgets; re-run into a fresh folder")
+
+
+def _ordered(preferred: list[str], present: pd.Series) -> list[str]:
+    seen = list(dict.fromkeys(present))
+    return [p for p in preferred if p in seen] + [p for p in seen if p not in preferred]
+
+
+def _sort(frame: pd.DataFrame, problems: list[str], methods: list[str]) -> pd.DataFrame:
+    if frame.empty:
+        return frame
+    order = frame.assign(_p=frame["problem"].map(problems.index),
+                         _m=frame["method"].map(methods.index))
+    return order.sort_values(["_p", "_m"]).drop(columns=["_p", "_m"]).reset_index(drop=True)
+
+
+def _budgets_text(runs: pd.DataFrame) -> str:
+    budgets = runs.groupby("problem", sort=False)["budget"].first().astype(int)
+    if budgets.nunique() == 1:
+        return str(int(budgets.iloc[0]))
+    return "; ".join(f"{p}={b}" for p, b in budgets.items())
+
+
+def _first_text(series: pd.Series) -> str:
+    values = [str(v) for v in series.dropna() if str(v)]
+    return values[0] if values else ""
+
+
+def _first_float(series: pd.Series) -> float:
+    values = series.astype(float).dropna()
+    return float(values.iloc[0]) if len(values) else math.nan
+
+
+def fmt(value, digits: int = 3) -> str:
+    """Numbers as a researcher reads them: 3 significant digits, exponents for tiny or huge."""
+    if value is None or value == "":
+        return ""
+    if isinstance(value, str):
+        return value
+    value = float(value)
+    if math.isnan(value):
+        return "–"
+    if value == 0:
+        return "0"
+    if 1e-3 <= abs(value) < 1e5:
+        return f"{value:.{digits}g}"
+    return f"{value:.{max(digits - 1, 1)}e}"
+
+
+def markdown_table(header: list[str], rows: list[list]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
+    lines += ["| " + " | ".join(fmt(c) if not isinstance(c, str) else c for c in row) + " |"
+              for row in rows]
+    return "\n".join(lines)
+
+
+def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried, board,
+              reference, methods, problems, convergence, boxes, cd, table2) -> str:
+    name = settings.get("name", folder.name)
+    out = [f"# Study `{name}`", ""]
+    if settings.get("description"):
+        out += [settings["description"], ""]
+    out += [
+        markdown_table(["setting", "value"], [
+            ["methods", ", ".join(methods)],
+            ["problems", ", ".join(problems)],
+            ["runs per problem x method", str(settings.get("runs", "?"))],
+            ["budget (evaluations per run)", _budgets_text(runs)],
+            ["population", str(settings.get("pop_size", "?"))],
+            ["study seed", str(settings.get("seed", "?"))],
+            ["reference method", reference],
+            ["executor of the last run", str(settings.get("executor", "?"))],
+            ["version / commit", f"{_first_text(runs['version'])} / "
+                                 f"{_first_text(runs['commit']) or 'unknown'}"],
+        ]),
+        "",
+        "## Runs",
+        "",
+        f"{len(runs)} runs stored, {len(usable)} compared, **{len(failed)} failed**, "
+        f"{len(refused)} refused (they used a number of evaluations other than the budget).",
+        "",
+    ]
+    if len(failed):
+        rows = [[r.problem, r.method, str(int(r.run)), str(r.error)[:160]]
+                for r in failed.head(20).itertuples()]
+        out += [markdown_table(["problem", "method", "run", "error"], rows), ""]
+        if len(failed) > 20:
+            out += [f"... and {len(failed) - 20} more (see runs.csv).", ""]
+    if len(refused):
+        rows = [[r.problem, r.method, str(int(r.run)), str(int(r.evaluations)), str(int(r.budget))]
+                for r in refused.head(20).itertuples()]
+        out += [markdown_table(["problem", "method", "run", "evaluations", "budget"], rows), ""]
+
+    out += ["## Final best value per problem", "",
+            f"Mean ± std over runs; the mark compares each method with the reference "
+            f"(`{reference}`): **+** significantly better, **−** significantly worse, **=** no "
+            "significant difference (two-sided Wilcoxon rank-sum, Holm-corrected across problems, "
+            "α = 0.05).", ""]
+    marks = {(r.problem, r.method): r.mark for r in pairs.itertuples()}
+    rows = []
+    for problem in problems:
+        row = [problem]
+        for method in methods:
+            sel = summary[(summary["problem"] == problem) & (summary["method"] == method)]
+            if not len(sel) or sel["runs"].iloc[0] == 0:
+                row.append("–")
+                continue
+            cell = f"{fmt(sel['mean'].iloc[0])} ± {fmt(sel['std'].iloc[0])}"
+            mark = marks.get((problem, method))
+            if mark and mark != "n/a":
+                cell += f" ({mark.replace('-', '−')})"
+            row.append(cell)
+        rows.append(row)
+    wtl_row = ["W/T/L"]
+    for method in methods:
+        rec = wtl[wtl["method"] == method]
+        wtl_row.append("reference" if method == reference else
+                       (f"{rec['wins'].iloc[0]}/{rec['ties'].iloc[0]}/{rec['losses'].iloc[0]}"
+                        if len(rec) else "–"))
+    out += [markdown_table(["problem", *methods], rows + [wtl_row]), ""]
+
+    detail = summary[["problem", "method", "runs", "best", "median", "worst", "success_rate",
+                      "mean_evals_to_target", "ert"]]
+    if detail["success_rate"].notna().any():
+        out += ["Success (final best ≤ target, target = f_opt + 1e-8 where the optimum is known) "
+                "and evaluations to the target:", ""]
+        rows = [[r.problem, r.method, fmt(r.best), fmt(r.median), fmt(r.worst),
+                 fmt(r.success_rate), fmt(r.mean_evals_to_target), fmt(r.ert)]
+                for r in detail.itertuples() if not math.isnan(r.success_rate)]
+        out += [markdown_table(["problem", "method", "best", "median", "worst", "success rate",
+                                "mean evals to target", "ERT"], rows), ""]
+
+    out += ["## Ranking", ""]
+    if not math.isnan(fried["p_value"]):
+        out += [f"Friedman test over {len(fried['problems'])} problems on the mean best values: "
+                f"χ² = {fmt(fried['statistic'])}, p = {fmt(fried['p_value'])}. Post-hoc: Nemenyi.",
+                ""]
+    elif fried["note"]:
+        out += [f"Friedman test: not computed ({fried['note']}).", ""]
+    rows = [[str(r["position"]), r["method"], fmt(r["avg_rank"]),
+             *(str(r.get(c, "")) for c in ("wins", "ties", "losses"))]
+            for r in board.to_dict("records")]
+    out += [markdown_table(["#", "method", "average rank", "W", "T", "L"], rows), ""]
+    if cd is not None:
+        out += [f"![critical-difference diagram]({cd.relative_to(folder).as_posix()})", ""]
+    posthoc = fried["posthoc"]
+    if not posthoc.empty:
+        rows = [[a, *[fmt(posthoc.loc[a, b]) for b in posthoc.columns]] for a in posthoc.index]
+        out += ["Nemenyi post-hoc p-values:", "",
+                markdown_table(["", *posthoc.columns], rows), ""]
+
+    if table2 is not None:
+        out += ["## The seed paper's Table 2 beside ours", "",
+                f"Published numbers: {paper.CITATION} (30 runs, population 30, 300 iterations = "
+                "18 030 evaluations). \"ours\" is this study's result with the same budget.", ""]
+        cols = [c for c in table2.columns if c not in ("function", "statistic")]
+        rows = [[r["function"], r["statistic"], *[fmt(r[c]) for c in cols]]
+                for r in table2.to_dict("records")]
+        out += [markdown_table(["F", "", *cols], rows), ""]
+
+    out += ["## Figures", "", f"![final values]({boxes.relative_to(folder).as_posix()})", ""]
+    for problem, path in convergence.items():
+        out += [f"![convergence on {problem}]({path.relative_to(folder).as_posix()})", ""]
+
+    out += ["## Files", "",
+            "- `runs.csv`: one row per run (seed, evaluations used, best value and point, "
+            "status and error, wall time, version, commit); `runs.jsonl` is the store it is "
+            "built from.",
+            "- `curves.csv`: best-so-far at log-spaced evaluation checkpoints and at the budget.",
+            "- `summary.csv`, `tests.csv` (section column: pairwise, wtl, friedman, rank, "
+            "posthoc), `leaderboard.csv`" + (", `paper_table2.csv`" if table2 is not None else "")
+            + ".",
+            "- Rebuild with `python -m harness report " + folder.as_posix() + "`; export for "
+            "IOHanalyzer with `python -m harness export " + folder.as_posix()
+            + " --format iohprofiler`.", ""]
+    return "\n".join(out)

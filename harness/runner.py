@@ -1,0 +1,159 @@
+"""Drive a study: plan its runs, skip the stored ones, refuse changed ones, run the rest, report.
+
+The order of operations is what keeps a study honest:
+
+1. every run is planned with its configuration and seed (:meth:`harness.study.Study.tasks`);
+2. the folder's stored runs are compared with the plan *before anything is written*: a stored run
+   with the same (problem, method, run) but another configuration, or a stored problem with
+   another budget or definition, is a :class:`ConfigChanged` error (``--fresh`` starts over);
+3. stored runs whose configuration matches are skipped (failed ones are tried again);
+4. the rest go to the executor; each record is appended to the store as it arrives;
+5. the tables, figures and report are rebuilt from the store (:func:`harness.report.build`).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from harness import executors, provenance
+from harness.store import Store, key_of
+from harness.study import Study
+
+TABLE_REFRESH_S = 15.0
+
+
+class ConfigChanged(RuntimeError):
+    """The folder holds runs made with another configuration than the one asked for now."""
+
+
+@dataclass
+class Outcome:
+    planned: int
+    skipped: int
+    executed: int
+    failed: int
+    wall_time_s: float
+    folder: Path
+
+
+_COMPARED = ("problem", "method", "options", "budget", "pop_size", "study_seed", "run", "seed")
+
+
+def _differences(old: dict[str, Any], new: dict[str, Any]) -> str:
+    parts = []
+    for name in _COMPARED:
+        if old.get(name) != new.get(name):
+            parts.append(f"{name}: stored {old.get(name)!r}, now {new.get(name)!r}")
+    return "; ".join(parts) or "configuration hash differs"
+
+
+def check_compatible(tasks: list[dict[str, Any]], stored: dict) -> None:
+    """Raise ConfigChanged if the plan contradicts what the folder already holds."""
+    problems: list[str] = []
+    by_problem: dict[str, dict[str, Any]] = {}
+    for record in stored.values():
+        by_problem.setdefault(key_of(record)[0], record)
+    for task in tasks:
+        name = task["problem"]["name"]
+        old = stored.get(key_of(task))
+        if old is not None and old.get("config_hash") != task["config_hash"]:
+            problems.append(f"{name}/{task['method']}/run {task['run']}: "
+                            + _differences(old.get("config", {}), task["config"]))
+        other = by_problem.get(name)
+        if other is not None:
+            old_cfg, new_cfg = other.get("config", {}), task["config"]
+            for field_name in ("problem", "budget"):
+                if old_cfg.get(field_name) != new_cfg.get(field_name):
+                    problems.append(
+                        f"problem {name}: stored runs have {field_name} "
+                        f"{old_cfg.get(field_name)!r}, now {new_cfg.get(field_name)!r} "
+                        "(every method must get the same problem and budget)")
+    if problems:
+        unique = list(dict.fromkeys(problems))
+        shown = "\n  ".join(unique[:10])
+        more = f"\n  ... and {len(unique) - 10} more" if len(unique) > 10 else ""
+        raise ConfigChanged(
+            f"the results folder holds runs made with a different configuration:\n  {shown}{more}\n"
+            "Nothing was run. Use --fresh to discard the stored runs, or --out for another folder."
+        )
+
+
+def run_study(study: Study, out: str | Path, *, executor: str = "process",
+              workers: int | None = None, scheduler: str | None = None, fresh: bool = False,
+              progress: bool = True, build_report: bool = True) -> Outcome:
+    started = time.perf_counter()
+    store = Store(out)
+    tasks = study.tasks()
+    version, commit = provenance.version(), provenance.git_commit()
+    for task in tasks:
+        task["version"], task["commit"] = version, commit
+    stored = {} if fresh else store.load()
+    check_compatible(tasks, stored)
+    pending = [t for t in tasks if not _finished(stored.get(key_of(t)), t)]
+    runner = executors.make(executor, workers=workers, scheduler=scheduler)
+
+    if fresh:
+        store.clear()
+    store.folder.mkdir(parents=True, exist_ok=True)
+    store.write_settings({**study.settings(), "executor": runner.description})
+    records = store.load()
+    failed = 0
+    bar = _progress_bar(len(tasks), len(tasks) - len(pending), study.name, progress)
+    best: dict[str, float] = {}
+    for rec in records.values():
+        if rec.get("status") == "ok":
+            _note_best(best, rec)
+    last_tables = time.monotonic()
+    try:
+        with store.open_for_append() as log:
+            if pending:
+                for record in runner.run(pending):
+                    log.append(record)
+                    records[key_of(record)] = record
+                    if record["status"] == "ok":
+                        _note_best(best, record)
+                    else:
+                        failed += 1
+                        bar.write(f"run failed: {key_of(record)}: {record['error']}")
+                    bar.update(1)
+                    bar.set_postfix_str(_postfix(best, failed), refresh=False)
+                    if time.monotonic() - last_tables > TABLE_REFRESH_S:
+                        store.write_tables(records.values())
+                        last_tables = time.monotonic()
+    finally:
+        bar.close()
+        store.write_tables(records.values())
+    if build_report:
+        from harness import report
+
+        report.build(store.folder)
+    return Outcome(len(tasks), len(tasks) - len(pending), len(pending), failed,
+                   time.perf_counter() - started, store.folder)
+
+
+def _finished(record: dict[str, Any] | None, task: dict[str, Any]) -> bool:
+    return (record is not None and record.get("status") == "ok"
+            and record.get("config_hash") == task["config_hash"])
+
+
+def _note_best(best: dict[str, float], record: dict[str, Any]) -> None:
+    name = key_of(record)[0]
+    value = record.get("best")
+    if isinstance(value, (int, float)) and not math.isnan(value):
+        best[name] = min(best.get(name, math.inf), value)
+
+
+def _postfix(best: dict[str, float], failed: int) -> str:
+    text = " ".join(f"{name} {value:.3g}" for name, value in best.items())
+    return (f"failed {failed} | " if failed else "") + "best: " + text
+
+
+def _progress_bar(total: int, done: int, name: str, enabled: bool):
+    from tqdm import tqdm
+
+    return tqdm(total=total, initial=done, desc=name, unit="run", disable=not enabled,
+                dynamic_ncols=True, mininterval=0.5)

@@ -1,0 +1,226 @@
+"""A study's statistics from its stored runs, with scipy, statsmodels and scikit-posthocs.
+
+Definitions (also printed in report.md):
+
+- A run is *usable* if it finished (status "ok") and used exactly its budget; a run that used a
+  different number of evaluations is *refused*: it is listed, never compared.
+- Per problem x method: mean, std (ddof = 1), best, median and worst of the final best values;
+  the success rate (final best <= target) and, where a target exists, the mean evaluations to
+  reach it over the successful runs and the expected running time
+  ERT = (sum of evaluations to target, or the budget for unsuccessful runs) / successes.
+- Per problem, each method against the reference: two-sided Wilcoxon rank-sum test
+  (``scipy.stats.mannwhitneyu``), p-values Holm-corrected across problems for each method
+  (``statsmodels.stats.multitest.multipletests``); the Vargha-Delaney effect size
+  A12 = P(method's value < reference's) + P(equal)/2, so A12 > 0.5 means the method is better;
+  the mark is "+" (method significantly better than the reference), "-" (significantly worse) or
+  "=" (no significant difference), at alpha = 0.05. W/T/L count the +, = and - of a method.
+- Friedman test over problems (blocks) on each method's mean best value
+  (``scipy.stats.friedmanchisquare``), average ranks (1 = best), and the Nemenyi post-hoc test
+  (``scikit_posthocs.posthoc_nemenyi_friedman``). Only problems on which every method has usable
+  runs take part.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+ALPHA = 0.05
+
+
+def split_runs(runs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
+    """(usable, failed, refused) runs; see the module docstring."""
+    ok = runs["status"] == "ok"
+    exact = runs["evaluations"].astype(float) == runs["budget"].astype(float)
+    return runs[ok & exact].copy(), runs[~ok].copy(), runs[ok & ~exact].copy()
+
+
+def summary(usable: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    groups = runs.groupby(["problem", "method"], sort=False)
+    for (problem, method), everything in groups:
+        sel = usable[(usable["problem"] == problem) & (usable["method"] == method)]
+        best = sel["best"].astype(float).to_numpy()
+        target = _first(everything["target"])
+        row = {
+            "problem": problem, "method": method, "runs": len(sel),
+            "failed": int((everything["status"] != "ok").sum()),
+            "refused": int(len(everything) - len(sel) - (everything["status"] != "ok").sum()),
+            "budget": _first(everything["budget"]),
+            "mean": _stat(np.mean, best), "std": _stat(lambda b: np.std(b, ddof=1), best, 2),
+            "best": _stat(np.min, best), "median": _stat(np.median, best),
+            "worst": _stat(np.max, best), "target": target,
+            "success_rate": math.nan, "mean_evals_to_target": math.nan, "ert": math.nan,
+        }
+        if not math.isnan(target) and len(sel):
+            hit = sel["evals_to_target"].astype(float)
+            success = hit.notna() & (best <= target)
+            row["success_rate"] = float(success.mean())
+            if success.any():
+                row["mean_evals_to_target"] = float(hit[success].mean())
+                spent = np.where(success, hit, sel["budget"].astype(float)).sum()
+                row["ert"] = float(spent / success.sum())
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def vargha_delaney(method: np.ndarray, reference: np.ndarray) -> float:
+    """A12: probability that a method run beats (is lower than) a reference run, ties half."""
+    from scipy.stats import mannwhitneyu
+
+    u = mannwhitneyu(reference, method, alternative="two-sided").statistic
+    return float(u) / (len(method) * len(reference))
+
+
+def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.DataFrame:
+    """Each method against the reference on each problem (rank-sum, Holm, A12, mark)."""
+    from scipy.stats import mannwhitneyu
+    from statsmodels.stats.multitest import multipletests
+
+    rows = []
+    for problem, sel in usable.groupby("problem", sort=False):
+        ref = sel.loc[sel["method"] == reference, "best"].astype(float).to_numpy()
+        for method, group in sel.groupby("method", sort=False):
+            if method == reference:
+                continue
+            values = group["best"].astype(float).to_numpy()
+            p = a12 = math.nan
+            if len(values) >= 2 and len(ref) >= 2:
+                if np.all(values == values[0]) and np.all(ref == values[0]):
+                    p = 1.0  # identical samples: nothing to test
+                else:
+                    p = float(mannwhitneyu(values, ref, alternative="two-sided").pvalue)
+                a12 = vargha_delaney(values, ref)
+            rows.append({"problem": problem, "method": method, "reference": reference,
+                         "n": len(values), "n_reference": len(ref), "p_value": p, "a12": a12})
+    table = pd.DataFrame(rows, columns=["problem", "method", "reference", "n", "n_reference",
+                                        "p_value", "a12"])
+    table["p_holm"] = math.nan
+    for _method, idx in table.groupby("method", sort=False).groups.items():
+        p = table.loc[idx, "p_value"]
+        valid = p.notna()
+        if valid.any():
+            table.loc[p[valid].index, "p_holm"] = multipletests(p[valid], method="holm")[1]
+    table["mark"] = [_mark(p, a, alpha) for p, a in zip(table["p_holm"], table["a12"])]
+    return table
+
+
+def _mark(p_holm: float, a12: float, alpha: float) -> str:
+    if math.isnan(p_holm):
+        return "n/a"
+    if p_holm < alpha and a12 > 0.5:
+        return "+"
+    if p_holm < alpha and a12 < 0.5:
+        return "-"
+    return "="
+
+
+def win_tie_loss(pairs: pd.DataFrame) -> pd.DataFrame:
+    rows = []
+    for method, group in pairs.groupby("method", sort=False):
+        rows.append({"method": method, "wins": int((group["mark"] == "+").sum()),
+                     "ties": int((group["mark"] == "=").sum()),
+                     "losses": int((group["mark"] == "-").sum())})
+    return pd.DataFrame(rows, columns=["method", "wins", "ties", "losses"])
+
+
+def mean_matrix(usable: pd.DataFrame, methods: list[str] | None = None) -> pd.DataFrame:
+    """Problems x methods of mean best values, complete rows only (the Friedman blocks)."""
+    matrix = usable.assign(best=usable["best"].astype(float)).pivot_table(
+        index="problem", columns="method", values="best", aggfunc="mean", sort=False)
+    if methods is not None:
+        matrix = matrix.reindex(columns=[m for m in methods if m in matrix.columns])
+    return matrix.dropna(axis=0, how="any")
+
+
+def friedman(usable: pd.DataFrame, methods: list[str] | None = None) -> dict:
+    """Friedman test, average ranks and Nemenyi post-hoc p-values over complete problems."""
+    from scipy.stats import friedmanchisquare, rankdata
+
+    matrix = mean_matrix(usable, methods)
+    out = {"problems": list(matrix.index), "statistic": math.nan, "p_value": math.nan,
+           "ranks": pd.Series(dtype=float), "posthoc": pd.DataFrame(),
+           "note": ""}
+    if matrix.shape[1] < 2 or matrix.shape[0] < 1:
+        out["note"] = "fewer than two methods with usable runs on a common problem"
+        return out
+    ranks = np.vstack([rankdata(row) for row in matrix.to_numpy()])
+    out["ranks"] = pd.Series(ranks.mean(axis=0), index=matrix.columns).sort_values()
+    if matrix.shape[1] < 3 or matrix.shape[0] < 2:
+        out["note"] = "the Friedman test needs at least three methods and two problems"
+        return out
+    if np.all(ranks == ranks[0]):
+        out.update(statistic=0.0, p_value=1.0)
+    else:
+        result = friedmanchisquare(*[matrix[c].to_numpy() for c in matrix.columns])
+        out.update(statistic=float(result.statistic), p_value=float(result.pvalue))
+    import scikit_posthocs as sp
+
+    posthoc = sp.posthoc_nemenyi_friedman(matrix.reset_index(drop=True))
+    posthoc.index = posthoc.columns = list(matrix.columns)
+    out["posthoc"] = posthoc
+    return out
+
+
+def tests_table(pairs: pd.DataFrame, wtl: pd.DataFrame, fried: dict,
+                reference: str) -> pd.DataFrame:
+    """Everything tests.csv holds, in one long table with a ``section`` column:
+
+    ``pairwise`` (problem, method, p_value, p_holm, a12, mark), ``wtl`` (method, wins/ties/losses
+    in ``value`` as "W/T/L"), ``friedman`` (statistic and p_value), ``rank`` (method, average
+    rank in ``value``) and ``posthoc`` (method vs other, Nemenyi p in ``p_value``).
+    """
+    rows = []
+    for rec in pairs.to_dict("records"):
+        rows.append({"section": "pairwise", **rec})
+    for rec in wtl.to_dict("records"):
+        rows.append({"section": "wtl", "method": rec["method"], "reference": reference,
+                     "value": f"{rec['wins']}/{rec['ties']}/{rec['losses']}"})
+    rows.append({"section": "friedman", "statistic": fried["statistic"],
+                 "p_value": fried["p_value"], "n": len(fried["problems"]),
+                 "value": fried["note"] or "problems: " + " ".join(fried["problems"])})
+    for method, rank in fried["ranks"].items():
+        rows.append({"section": "rank", "method": method, "value": rank})
+    posthoc = fried["posthoc"]
+    for i, a in enumerate(posthoc.index):
+        for b in posthoc.columns[i + 1:]:
+            rows.append({"section": "posthoc", "method": a, "reference": b,
+                         "p_value": float(posthoc.loc[a, b])})
+    columns = ["section", "problem", "method", "reference", "n", "n_reference", "statistic",
+               "p_value", "p_holm", "a12", "mark", "value"]
+    return pd.DataFrame(rows).reindex(columns=columns)
+
+
+def leaderboard(usable: pd.DataFrame, wtl: pd.DataFrame, fried: dict, methods: list[str],
+                reference: str, settings: dict) -> pd.DataFrame:
+    """Methods by Friedman average rank, with W/T/L, mean best per problem and the settings."""
+    means = usable.assign(best=usable["best"].astype(float)).pivot_table(
+        index="method", columns="problem", values="best", aggfunc="mean", sort=False)
+    ranks = fried["ranks"]
+    order = sorted(methods, key=lambda m: (ranks.get(m, math.inf), methods.index(m)))
+    rows = []
+    for position, method in enumerate(order, start=1):
+        row = {"position": position, "method": method, "avg_rank": ranks.get(method, math.nan)}
+        record = wtl[wtl["method"] == method]
+        if method == reference:
+            row.update(wins="", ties="", losses="", vs="reference")
+        elif len(record):
+            row.update(wins=int(record["wins"].iloc[0]), ties=int(record["ties"].iloc[0]),
+                       losses=int(record["losses"].iloc[0]), vs=reference)
+        for problem in means.columns:
+            row[f"mean:{problem}"] = means.loc[method, problem] if method in means.index \
+                else math.nan
+        row.update(settings)
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def _stat(fn, values: np.ndarray, minimum: int = 1) -> float:
+    return float(fn(values)) if len(values) >= minimum else math.nan
+
+
+def _first(series: pd.Series) -> float:
+    values = series.dropna()
+    return float(values.iloc[0]) if len(values) else math.nan

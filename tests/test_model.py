@@ -1,0 +1,323 @@
+"""The physics of exo_env: what makes the model trustworthy (exo-model notes, issue 2)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+import exo_env
+from exo_env import dynamics as D
+from exo_env.model import PackedScenarios, expand_admittance, simulate_batch
+from exo_env.params import HumanLeg, Scenario, Weights
+from exo_env.reference import ReferenceModel
+
+NOMINAL = exo_env.SCENARIOS["nominal"]
+HUMAN = HumanLeg()
+
+
+def human_args(leg=HUMAN, g=9.81):
+    th, sh = leg.thigh, leg.shank
+    return th.mass, th.com, th.inertia, sh.mass, sh.com, sh.inertia, th.length, 0.0, 0.0, g
+
+
+def mass_matrix(q, args=None):
+    m11, m12, m22, *_ = D.leg_matrices(*(args or human_args()), q[0], q[1], 0.0, 0.0)
+    return np.array([[m11, m12], [m12, m22]])
+
+
+def coriolis_matrix(q, v, args=None):
+    _, _, _, c11, c12, c21, c22, _, _ = D.leg_matrices(*(args or human_args()), q[0], q[1], v[0], v[1])
+    return np.array([[c11, c12], [c21, c22]])
+
+
+# --- the Lagrangian leg ------------------------------------------------------------------------
+
+@pytest.mark.parametrize("q1", np.linspace(-1.2, 2.0, 7))
+@pytest.mark.parametrize("q2", np.linspace(-0.6, 2.4, 7))
+def test_mass_matrix_symmetric_positive_definite(q1, q2):
+    M = mass_matrix((q1, q2))
+    assert np.allclose(M, M.T)
+    assert np.all(np.linalg.eigvalsh(M) > 1e-3)
+
+
+@given(q=st.tuples(st.floats(-1.2, 2.0), st.floats(-0.6, 2.4)),
+       v=st.tuples(st.floats(-10, 10), st.floats(-10, 10)))
+@settings(max_examples=200, deadline=None)
+def test_mdot_minus_2c_is_skew_symmetric(q, v):
+    h = 1e-6
+    q, v = np.array(q), np.array(v)
+    # Ṁ along the motion: central difference of M(q + h v)
+    M_dot = (mass_matrix(q + h * v) - mass_matrix(q - h * v)) / (2 * h)
+    N = M_dot - 2 * coriolis_matrix(q, v)
+    assert np.allclose(N, -N.T, atol=1e-6)
+
+
+def test_energy_conserved_without_control_damping_or_straps():
+    """The free human leg (no straps, no wearer torque) is a conservative double pendulum."""
+    args = human_args()
+    m1, c1, _, m2, c2, _, l1, _, _, g = args
+
+    def rhs(t, x):
+        q, v = x[:2], x[2:]
+        m11, m12, m22, c11, c12, c21, c22, g1, g2 = D.leg_matrices(*args, q[0], q[1], v[0], v[1])
+        M = np.array([[m11, m12], [m12, m22]])
+        a = np.linalg.solve(M, -np.array([c11 * v[0] + c12 * v[1] + g1,
+                                          c21 * v[0] + c22 * v[1] + g2]))
+        return np.concatenate([v, a])
+
+    def energy(x):
+        q, v = x[:2], x[2:]
+        potential = -g * ((m1 * c1 + m2 * l1) * math.cos(q[0]) + m2 * c2 * math.cos(q[0] - q[1]))
+        return 0.5 * v @ mass_matrix(q) @ v + potential
+
+    x0 = np.array([0.6, 0.9, 1.5, -2.0])
+    sol = solve_ivp(rhs, (0, 5.0), x0, rtol=1e-11, atol=1e-12, dense_output=True)
+    energies = np.array([energy(sol.sol(t)) for t in np.linspace(0, 5.0, 200)])
+    swing = np.ptp([0.5 * sol.sol(t)[2:] @ mass_matrix(sol.sol(t)[:2]) @ sol.sol(t)[2:]
+                    for t in np.linspace(0, 5.0, 200)])
+    assert swing > 1.0  # the leg really swings: kinetic energy varies by more than 1 J
+    assert np.ptp(energies) < 1e-7 * swing
+
+
+def test_energy_conserved_in_the_compiled_integrator():
+    """Same check through the full RK4 kernel, with the wearer decoupled from the exoskeleton."""
+    free = NOMINAL.replace(
+        straps__stiffness=(0.0, 0.0), straps__damping=(0.0, 0.0), wearer__effort=0.0,
+        wearer__stiffness=(0.0, 0.0), wearer__damping=(0.0, 0.0),
+        sim__angle_min=(-20.0, -20.0), sim__angle_max=(20.0, 20.0), sim__speed_limit=100.0,
+        sim__torque_rate_limit=1e12)
+    packed = PackedScenarios([free], Weights())
+    sp, table = packed.sp[0], packed.tables[0]
+    x = np.empty(D.N_STATE)
+    D.initial_state(sp, table, x)
+    x[D.X_VH:D.X_VH + 2] = (2.0, -3.0)  # kick the leg so that it swings hard
+
+    m1, c1, _, m2, c2, _, l1, _, _, g = human_args()
+
+    def energy(x):
+        q, v = x[D.X_QH:D.X_QH + 2], x[D.X_VH:D.X_VH + 2]
+        potential = -g * ((m1 * c1 + m2 * l1) * math.cos(q[0]) + m2 * c2 * math.cos(q[0] - q[1]))
+        return 0.5 * v @ mass_matrix(q) @ v + potential
+
+    e0 = energy(x)
+    acc = np.empty(D.N_METRICS)
+    D.reset_metrics(acc)
+    work = np.empty((6, D.N_STATE))
+    k, status = D.advance(x, 0, free.n_steps, np.ones(6), sp, table, False, acc,
+                          np.empty((0, D.N_TRACE)), work)
+    assert status == D.FINISHED and k == free.n_steps
+    assert abs(energy(x) - e0) < 1e-6 * abs(e0)
+
+
+# --- the admittance filter ---------------------------------------------------------------------
+
+def _filter_response(delta_t, m_d, b_d, k_d, t_end):
+    def rhs(t, y):
+        return [y[1], D.admittance_acceleration(delta_t(t), y[0], y[1], m_d, b_d, k_d)]
+
+    return solve_ivp(rhs, (0, t_end), [0.0, 0.0], rtol=1e-10, atol=1e-12, dense_output=True)
+
+
+@pytest.mark.parametrize("m_d,b_d,k_d", [(2.0, 12.0, 52.0), (0.1, 1.0, 10.0), (50.0, 100.0, 150.0)])
+def test_admittance_static_gain(m_d, b_d, k_d):
+    sol = _filter_response(lambda t: 7.5, m_d, b_d, k_d, t_end=400.0)
+    assert sol.y[0, -1] == pytest.approx(7.5 / k_d, rel=1e-5)
+
+
+@pytest.mark.parametrize("omega", [1.0, 5.0, 20.0])
+def test_admittance_frequency_response(omega):
+    m_d, b_d, k_d = 2.0, 12.0, 52.0
+    sol = _filter_response(lambda t: math.sin(omega * t), m_d, b_d, k_d, t_end=20.0)
+    t = np.linspace(10.0, 20.0, 4001)  # after the transient (time constant 2 M_d / B_d ≈ 0.33 s)
+    y = sol.sol(t)[0]
+    H = 1.0 / (m_d * (1j * omega) ** 2 + b_d * (1j * omega) + k_d)
+    expected = np.abs(H) * np.sin(omega * t + np.angle(H))
+    assert np.max(np.abs(y - expected)) < 1e-6 * np.abs(H) + 1e-9
+
+
+# --- whole episodes ----------------------------------------------------------------------------
+
+def test_passive_training_with_matched_intent_needs_almost_no_torque():
+    matched = exo_env.AdmittanceTask("matched").passive()
+    nominal = exo_env.AdmittanceTask("nominal").passive()
+    for joint in ("hip", "knee"):
+        assert matched[f"peak_T_int_{joint}"] < 0.5  # N·m, from actuator lag alone
+        assert matched[f"peak_T_int_{joint}"] < 0.05 * nominal[f"peak_T_int_{joint}"]
+
+
+def test_admittance_yields_to_the_wearer():
+    """Active training at the seed's optimum lowers the interaction torque of passive training
+    and trades it for tracking error — the seed's claim, on the nominal scenario."""
+    task = exo_env.AdmittanceTask("nominal")
+    passive, active = task.passive(), task.rollout(exo_env.SEED_OPTIMUM).metrics
+    for joint in ("hip", "knee"):
+        assert active[f"rms_T_int_{joint}"] < 0.6 * passive[f"rms_T_int_{joint}"]
+        assert active[f"rms_error_{joint}"] > passive[f"rms_error_{joint}"]
+
+
+@pytest.mark.parametrize("scenario", ["nominal", "fast-cadence"])
+@pytest.mark.parametrize("params", [None, (2.0, 12.0, 52.0), (1.0, 17.0, 130.0)])
+def test_fast_kernel_agrees_with_scipy_reference(scenario, params):
+    task = exo_env.AdmittanceTask(scenario)
+    fast = task.rollout(params).metrics["J"]
+    slow = ReferenceModel(exo_env.SCENARIOS[scenario]).cost(
+        None if params is None else np.array(params))
+    assert fast == pytest.approx(slow, rel=1e-4)  # stated tolerance: 0.01 %
+
+
+@pytest.mark.parametrize("params", [(2.0, 12.0, 52.0), (0.8, 15.0, 120.0), (50.0, 100.0, 10.0)])
+def test_halving_the_step_changes_J_by_less_than_0_1_percent(params):
+    coarse = exo_env.AdmittanceTask(NOMINAL)
+    fine = exo_env.AdmittanceTask(NOMINAL.replace(sim__dt=5e-4))
+    assert fine(np.array(params)) == pytest.approx(coarse(np.array(params)), rel=1e-3)
+
+
+# --- robustness: finite everywhere, penalties, errors ------------------------------------------
+
+def test_J_finite_at_every_corner_of_the_box():
+    for per_joint in (False, True):
+        task = exo_env.AdmittanceTask("nominal", per_joint=per_joint)
+        grids = np.meshgrid(*task.bounds, indexing="ij")
+        corners = np.stack([g.ravel() for g in grids], axis=1)
+        J = task(corners)
+        assert J.shape == (2 ** task.dim,)
+        assert np.all(np.isfinite(J)) and np.all(J > 0)
+
+
+@given(st.integers(0, 2**32 - 1))
+@settings(max_examples=5, deadline=None)
+def test_J_finite_for_thousands_of_random_vectors(seed):
+    task = exo_env.AdmittanceTask("weak")
+    rng = np.random.default_rng(seed)
+    lo, hi = np.log(task.bounds[:, 0]), np.log(task.bounds[:, 1])
+    P = np.exp(lo + (hi - lo) * rng.random((400, task.dim)))
+    J = task(P)
+    assert np.all(np.isfinite(J))
+    cap = task.weights.unstable_cost * NOMINAL.horizon
+    assert np.all(J <= 2 * cap)
+
+
+def test_unstable_runs_get_a_finite_penalty_growing_with_how_early_they_failed():
+    task = exo_env.AdmittanceTask("nominal")
+    cap = task.weights.unstable_cost * NOMINAL.horizon
+    rows = task.evaluate(np.array([[0.1, 1.0, 10.0], [0.5, 12.0, 52.0], [2.0, 12.0, 52.0]]))
+    unstable = [r for r in rows if not r["stable"]]
+    assert len(unstable) == 2 and rows[2]["stable"]
+    for r in unstable:
+        assert r["J"] == pytest.approx(cap * (2 - r["t_end"] / NOMINAL.horizon))
+        assert cap < r["J"] <= 2 * cap
+    assert rows[2]["J"] < cap
+    early, late = sorted(unstable, key=lambda r: r["t_end"])
+    assert early["J"] >= late["J"]
+
+
+def test_numerical_blow_up_is_caught_not_nan():
+    """A scenario whose inner loop is far too stiff for the step overflows the integrator: the
+    supervisor still returns a finite penalty."""
+    wild = NOMINAL.replace(controller__kp=(1e9, 1e9), controller__kv=(1e7, 1e7),
+                           controller__torque_limit=(1e12, 1e12))
+    row = exo_env.AdmittanceTask(wild).evaluate(np.array([[2.0, 12.0, 52.0]]))[0]
+    assert not row["stable"] and math.isfinite(row["J"])
+
+
+@pytest.mark.parametrize("bad,name", [([2.0, -1.0, 52.0], "B_d"), ([np.nan, 12.0, 52.0], "M_d"),
+                                      ([2.0, 12.0, np.inf], "K_d"), ([2.0, 12.0, 0.0], "K_d")])
+def test_bad_parameters_raise_naming_the_entry(bad, name):
+    task = exo_env.AdmittanceTask()
+    with pytest.raises(ValueError, match=name):
+        task(np.array(bad))
+    with pytest.raises(ValueError, match=name):
+        task.rollout(bad)
+
+
+def test_bad_shapes_and_scenarios_raise():
+    task = exo_env.AdmittanceTask()
+    with pytest.raises(ValueError, match="shape"):
+        task(np.ones((4, 6)))
+    with pytest.raises(ValueError, match="valid names"):
+        exo_env.AdmittanceTask("no-such-patient")
+    with pytest.raises(ValueError, match="effort"):
+        NOMINAL.replace(wearer__effort=1.5)
+
+
+# --- determinism and consistency ---------------------------------------------------------------
+
+def test_batch_results_do_not_depend_on_batch_composition():
+    task = exo_env.AdmittanceTask("phase-leading")
+    rng = np.random.default_rng(7)
+    P = task.bounds[:, 0] + (task.bounds[:, 1] - task.bounds[:, 0]) * rng.random((50, 3))
+    whole = task(P)
+    assert np.array_equal(whole, task(P))
+    assert np.array_equal(whole[::-1], task(P[::-1]))
+    assert task(P[13]) == whole[13]
+
+
+def test_per_joint_with_equal_joints_equals_shared_parameters():
+    shared = exo_env.AdmittanceTask("nominal")
+    per_joint = exo_env.AdmittanceTask("nominal", per_joint=True)
+    p = np.array([2.0, 12.0, 52.0])
+    assert per_joint(np.concatenate([p, p])) == shared(p)
+
+
+def test_robust_task_averages_its_scenarios():
+    names = ["nominal", "weak", "heavy-tall"]
+    robust = exo_env.AdmittanceTask(names)
+    p = np.array([[2.0, 12.0, 52.0], [5.0, 30.0, 100.0]])
+    expected = np.mean([exo_env.AdmittanceTask(n)(p) for n in names], axis=0)
+    assert np.allclose(robust(p), expected, rtol=1e-12)
+
+
+def test_rollout_matches_batch_and_records_series():
+    task = exo_env.AdmittanceTask("nominal")
+    run = task.rollout([2.0, 12.0, 52.0])
+    assert run.metrics["J"] == task([2.0, 12.0, 52.0])
+    n = NOMINAL.n_steps
+    for name in ("q_d", "q_r", "q_e", "q_h", "q_int", "T_int", "tau_e", "delta_q"):
+        assert getattr(run, name).shape == (n, 2)
+    assert np.allclose(run.q_r - run.q_d, run.delta_q, atol=1e-12)
+    assert np.all(np.diff(run.J) >= 0)
+    frame = run.to_frame()
+    assert len(frame) == n and "T_int_hip" in frame
+
+
+def test_weights_shift_the_balance():
+    p = np.array([2.0, 12.0, 52.0])
+    base = exo_env.AdmittanceTask("nominal").rollout(p).metrics
+    torque_only = exo_env.AdmittanceTask(
+        "nominal", weights=Weights(rho_error=0.0, rho_torque=0.2)).rollout(p).metrics
+    # the split is a left Riemann sum on the 1 ms grid; J itself is integrated by RK4
+    assert torque_only["J"] == pytest.approx(base["J_torque"], rel=1e-3)
+    assert base["J"] == pytest.approx(base["J_error"] + base["J_torque"], rel=1e-3)
+    # neither term dominates on the nominal scenario at the seed's optimum
+    assert 0.33 < base["J_error"] / base["J_torque"] < 3
+
+
+def test_sampled_scenarios_are_reproducible_and_distinct():
+    a = Scenario.sample(np.random.default_rng(3))
+    b = Scenario.sample(np.random.default_rng(3))
+    c = Scenario.sample(np.random.default_rng(4))
+    assert a == b and a != c
+    task = exo_env.AdmittanceTask([a, c])
+    assert np.isfinite(task(exo_env.SEED_OPTIMUM))
+
+
+def test_every_named_scenario_is_stable_at_the_seed_optimum_and_in_passive_training():
+    for name in exo_env.SCENARIOS:
+        task = exo_env.AdmittanceTask(name)
+        assert task.rollout(exo_env.SEED_OPTIMUM).stable, name
+        assert task.passive()["stable"], name
+
+
+def test_simulate_batch_status_and_shapes():
+    packed = PackedScenarios([NOMINAL, exo_env.SCENARIOS["fast-cadence"]], Weights())
+    adm = expand_admittance(np.array([[2.0, 12.0, 52.0]] * 2))
+    acc, status = simulate_batch(adm, packed, scen_index=[0, 1])
+    assert acc.shape == (2, D.N_METRICS) and list(status) == [D.FINISHED, D.FINISHED]
+    # the two scenarios have different horizons
+    assert acc[0, D.M_T_END] == pytest.approx(NOMINAL.horizon)
+    assert acc[1, D.M_T_END] == pytest.approx(exo_env.SCENARIOS["fast-cadence"].horizon)
