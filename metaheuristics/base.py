@@ -342,7 +342,7 @@ class Optimizer:
 
     def _clip(self, X: np.ndarray) -> np.ndarray:
         """Points clipped to the box (a copy)."""
-        return np.clip(X, self.lower, self.upper)
+        return np.minimum(np.maximum(X, self.lower), self.upper)
 
     def _check_number(
         self,
@@ -403,7 +403,7 @@ class Optimizer:
             nan = np.isnan(X)
             if nan.any():
                 X = np.where(nan, self._uniform(len(X)), X)
-            self._proposal = np.clip(X, self.lower, self.upper)
+            self._proposal = self._clip(X)
 
     def _read_values(self, values: Any, k: int) -> np.ndarray:
         """The values told, as a fresh float array of length k, NaN replaced by +inf."""
@@ -433,11 +433,14 @@ class Optimizer:
         """Count the evaluations; update the best point and the history of improvements."""
         start = self.nfev
         self.nfev += len(F)
-        i = int(np.argmin(F))
+        i = int(F.argmin())
         if self._best_x is None or F[i] < self._best_f:
+            # Every evaluation of this batch at which the best-so-far improved.
             running = np.minimum.accumulate(F)
-            previous = np.concatenate(([self._best_f], running[:-1]))
-            for j in np.flatnonzero(running < previous):
-                self._history.append((start + int(j) + 1, float(running[j])))
+            improved = np.empty(len(F), dtype=bool)
+            improved[0] = running[0] < self._best_f
+            np.less(running[1:], running[:-1], out=improved[1:])
+            at = improved.nonzero()[0]
+            self._history.extend(zip((at + start + 1).tolist(), running[at].tolist()))
             self._best_x = X[i].copy()
             self._best_f = float(F[i])

@@ -136,7 +136,7 @@ class IZOA(ZOA):
             return super()._foraging(t, X, PZ)
         n, m = X.shape
         w = 1 - (math.exp(t / self.max_iter) - 1) / (math.e - 1)  # eq 16: 1 -> 0
-        I = self.rng.integers(1, 3, size=(n, 1))  # eq 9
+        I = (1 + self.rng.random((n, 1))).round()  # eq 9
         r = self.rng.random((n, m))
         X_P = w * X + r * (PZ - I * w * X)  # eq 17
         s = self._levy_step((n, m))  # eqs 14-15
@@ -169,7 +169,7 @@ class IZOA(ZOA):
         n, m = X.shape
         progress = t / self.max_iter
         Ps, AZ = self._strategy_draws(X)  # pseudo-code line 10
-        I = self.rng.integers(1, 3, size=(n, 1))  # eq 9
+        I = (1 + self.rng.random((n, 1))).round()  # eq 9
         r = self.rng.random((n, m))
         shape = (n, 1) if self.spiral_draw == "per_zebra" else (n, m)
         l = self.rng.uniform(-1.0, 1.0, shape)  # eq 19
@@ -180,7 +180,7 @@ class IZOA(ZOA):
         c1 = 2 * (1 - progress)
         S1 = A * X + c3 * self.R * np.sin(c2) * (2 * r - 1) * (1 - progress) * X  # eq 20
         S2 = A * X + c1 * r * np.cos(c2) * (A * AZ - c3 * I * X)  # eq 21
-        escape = np.broadcast_to(Ps < 0.5, (n,))  # pseudo-code line 11
+        escape = Ps < 0.5  # pseudo-code line 11; shape (n,), or (1,) for the whole herd
         return np.where(escape[:, None], S1, S2), escape
 
     def _non_uniform_mutation(self, t: int, X: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -92,7 +92,7 @@ class PSO(Optimizer):
         P, PF = X, F  # personal bests
         for t in range(1, self.max_iter + 1):
             self.nit = t
-            g = P[np.argmin(PF)]  # global best
+            g = P[PF.argmin()]  # global best
             w = self.w_start - (self.w_start - self.w_end) * t / self.max_iter
             r1 = self.rng.random((n, m))
             r2 = self.rng.random((n, m))

@@ -62,7 +62,7 @@ class WOA(Optimizer):
     def _search(self) -> Generator[np.ndarray, tuple[np.ndarray, np.ndarray], None]:
         n = self.pop_size
         X, F = yield self._uniform(n)
-        best = int(np.argmin(F))
+        best = int(F.argmin())
         X_star, f_star = X[best], F[best]
         for t in range(1, self.max_iter + 1):
             self.nit = t
@@ -84,6 +84,6 @@ class WOA(Optimizer):
             spiral = D_star * np.exp(self.b * l) * np.cos(2 * math.pi * l) + X_star  # eq 2.5
             X, F = yield np.where(p < 0.5, encircle, spiral)
 
-            best = int(np.argmin(F))
+            best = int(F.argmin())
             if F[best] < f_star:
                 X_star, f_star = X[best], F[best]

@@ -70,7 +70,7 @@ class ZOA(Optimizer):
         X, F = yield self._initial_population()
         for t in range(1, self.max_iter + 1):
             self.nit = t
-            PZ = X[np.argmin(F)]  # the pioneer zebra: the best member (kept by greedy steps)
+            PZ = X[F.argmin()]  # the pioneer zebra: the best member (kept by greedy steps)
 
             # Phase 1: foraging.
             X_new, F_new = yield self._foraging(t, X, PZ)
@@ -91,18 +91,21 @@ class ZOA(Optimizer):
     def _foraging(self, t: int, X: np.ndarray, PZ: np.ndarray) -> np.ndarray:
         """x_new = x + r * (PZ - I * x) (eq 7), I = round(1 + rand) in {1, 2} (eq 9)."""
         n, m = X.shape
-        I = self.rng.integers(1, 3, size=(n, 1))  # eq 9, one per zebra
+        I = (1 + self.rng.random((n, 1))).round()  # eq 9: I = round(1 + rand), one per zebra
         r = self.rng.random((n, m))
         return X + r * (PZ - I * X)  # eq 7
 
     def _defence(self, t: int, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Eq 10: S1 (escape) if Ps <= 0.5, else S2 (attack). Returns (proposal, S1 mask)."""
+        """Eq 10: S1 (escape) if Ps <= 0.5, else S2 (attack).
+
+        Returns the proposal and the S1 mask (shape (n,), or (1,) with ``per_herd``).
+        """
         n, m = X.shape
         Ps, AZ = self._strategy_draws(X)
-        I = self.rng.integers(1, 3, size=(n, 1))  # eq 9
+        I = (1 + self.rng.random((n, 1))).round()  # eq 9
         # One r per zebra and dimension serves whichever strategy the zebra takes.
         r = self.rng.random((n, m))
-        escape = np.broadcast_to(Ps <= 0.5, (n,))
+        escape = Ps <= 0.5  # shape (n,), or (1,) for the whole herd
         S1 = X + self.R * (2 * r - 1) * (1 - t / self.max_iter) * X  # eq 10, S1
         S2 = X + r * (AZ - I * X)  # eq 10, S2
         return np.where(escape[:, None], S1, S2), escape
