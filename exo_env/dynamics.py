@@ -203,7 +203,7 @@ def derivative(x, adm, sp, ref, active, dx, out):
         ta2 - tint2 - ec21 * ve1 - ec22 * ve2 - eg2 - sp[E_B2] * ve2,
     )
 
-    # --- admittance filter (eq 2-4) on the filtered sensor torque, ΔT_f = −T_f ---------------------
+    # --- admittance filter (eq 2-4) on the filtered sensor torque, ΔT_f = −T_f ----------------
     if active:
         dda1 = admittance_acceleration(-x[X_TF], x[X_DQ], x[X_DV], adm[0], adm[1], adm[2])
         dda2 = admittance_acceleration(

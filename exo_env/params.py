@@ -15,21 +15,23 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .gait import WINTER_COEFFS_DEG, WINTER_STRIDE_TIME
+from .gait import WINTER_COEFFS_DEG
 
 
 def _check_positive(obj, *names):
     for name in names:
         value = getattr(obj, name)
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(f"{type(obj).__name__}.{name} must be a finite number > 0, got {value!r}")
+            raise ValueError(
+                f"{type(obj).__name__}.{name} must be a finite number > 0, got {value!r}")
 
 
 def _check_nonnegative(obj, *names):
     for name in names:
         value = getattr(obj, name)
         if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-            raise ValueError(f"{type(obj).__name__}.{name} must be a finite number >= 0, got {value!r}")
+            raise ValueError(
+                f"{type(obj).__name__}.{name} must be a finite number >= 0, got {value!r}")
 
 
 @dataclass(frozen=True)
@@ -271,7 +273,8 @@ class Simulation:
         _check_positive(
             self, "dt", "strides", "speed_limit", "torque_rate_limit", "chatter_window", "gravity")
         if self.dt > 0.01:
-            raise ValueError(f"Simulation.dt must be at most 0.01 s for RK4 to be stable, got {self.dt!r}")
+            raise ValueError(
+                f"Simulation.dt must be at most 0.01 s for RK4 to be stable, got {self.dt!r}")
         lo, hi = self.angle_min, self.angle_max
         if not (len(lo) == 2 and len(hi) == 2 and all(a < b for a, b in zip(lo, hi))):
             raise ValueError(f"Simulation.angle_min must lie below angle_max, got {lo!r}, {hi!r}")
@@ -281,17 +284,19 @@ class Simulation:
 class Weights:
     """The fitness weights of the seed's eq. 24, J = ∫ ρ1·|e| + ρ2·|ΔT| dt over both joints.
 
-    ρ1 = 1/(0.05 rad) and ρ2 = 1/(5 N·m): each term is 1 per second of run when the tracking
-    error is about 3° or the interaction torque about 5 N·m at a joint, so J is dimensionless and
-    on the nominal scenario neither term dominates at the seed's optimum (the README shows the
-    split). ``unstable_cost`` (per second of horizon) is the cap of every stable J and the scale
-    of the instability penalty: a run that fails at time t_f of a horizon T_h scores
+    The seed does not give ρ1, ρ2. Ours: ρ1 = 1/(0.05 rad) and ρ2 = 1/(2.5 N·m), so that the
+    integrand is dimensionless and each term is 1 per second of run for about 3° of tracking
+    error, or 2.5 N·m of interaction torque, at one joint. With these, on the nominal scenario
+    neither term dominates — at the seed's parameters the error term is 0.53 of the torque term,
+    at the optimum 0.62 — and the optimum lies inside the search box (M_d ≈ 1.3, B_d ≈ 3.8,
+    K_d ≈ 96). ``unstable_cost`` (per second of horizon) is the cap of every stable J and the
+    scale of the instability penalty: a run that fails at time t_f of a horizon T_h scores
     J = unstable_cost · T_h · (2 − t_f / T_h) — finite, above every stable run, and higher the
     earlier the run failed.
     """
 
     rho_error: float = 20.0
-    rho_torque: float = 0.2
+    rho_torque: float = 0.4
     unstable_cost: float = 100.0
 
     def __post_init__(self):

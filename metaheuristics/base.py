@@ -90,13 +90,13 @@ def as_bounds(bounds: Any) -> np.ndarray:
             raise ValueError(
                 "bounds must be a sequence of (low, high) pairs or a scipy.optimize.Bounds"
             ) from None
+        if array.size == 0:
+            raise ValueError("bounds is empty: give one (low, high) pair per dimension")
         if array.ndim != 2 or array.shape[1] != 2:
             raise ValueError(
                 "bounds must be a sequence of (low, high) pairs or a scipy.optimize.Bounds, "
                 f"got an array of shape {array.shape}"
             )
-    if len(array) == 0:
-        raise ValueError("bounds is empty: give one (low, high) pair per dimension")
     for j, (low, high) in enumerate(array):
         if not (np.isfinite(low) and np.isfinite(high)):
             raise ValueError(f"bounds[{j}] is not finite: ({low}, {high})")
@@ -129,8 +129,7 @@ def real_value(value: Any, index: int | None = None) -> float:
     text = repr(value)
     text = text if len(text) <= 60 else text[:57] + "..."
     raise TypeError(
-        f"the objective returned {type(value).__name__} {text}{where}; "
-        "it must return a real number"
+        f"the objective returned {type(value).__name__} {text}{where}; it must return a real number"
     )
 
 
@@ -148,8 +147,18 @@ def greedy_selection(
 
 
 _INSTANCE_ATTRIBUTES = {
-    "bounds", "lower", "upper", "dim", "pop_size", "max_evals", "max_iter", "rng", "options",
-    "nfev", "nit", "nan_count",
+    "bounds",
+    "lower",
+    "upper",
+    "dim",
+    "pop_size",
+    "max_evals",
+    "max_iter",
+    "rng",
+    "options",
+    "nfev",
+    "nit",
+    "nan_count",
 }
 
 
@@ -241,8 +250,9 @@ class Optimizer:
         self._best_x: np.ndarray | None = None
         self._best_f = math.inf
         self._history: list[tuple[int, float]] = []
-        self._steps = self._search()
-        self._started = False
+        # The algorithm's loop is created at the first ask(), so that a fresh optimiser can
+        # still be pickled (e.g. sent to a worker process); a running one cannot.
+        self._steps: Generator[np.ndarray, tuple[np.ndarray, np.ndarray], None] | None = None
         self._finished = False  # the algorithm's loop returned on its own
         self._proposal: np.ndarray | None = None  # full clipped batch awaiting evaluation
         self._asked: int | None = None  # how many of its rows ask() handed out
@@ -271,8 +281,8 @@ class Optimizer:
         """
         if self.done:
             raise RuntimeError(f"{self.name}: the budget is spent; call result()")
-        if not self._started:
-            self._started = True
+        if self._steps is None:
+            self._steps = self._search()
             self._advance(None)
             if self.done:  # pragma: no cover - a loop that yields nothing is a programming error
                 raise RuntimeError(f"{self.name}: the algorithm proposed no points")
@@ -292,6 +302,7 @@ class Optimizer:
         if k < len(self._proposal) or self.nfev >= self.max_evals:
             # Budget spent (possibly mid-batch): the algorithm is not resumed again.
             self._proposal = None
+            assert self._steps is not None
             self._steps.close()
             return
         reply = (self._proposal, F)
@@ -303,7 +314,8 @@ class Optimizer:
 
         Fields: x, fun, nfev, nit, success, message, history (array (k, 2) of (evaluations
         used, best-so-far value) at every improvement and at the end), method, nan_count,
-        max_evals. Can be called at any time; ``success`` is True once the budget is spent.
+        max_evals. Can be called at any time; ``success`` is True once the whole budget is
+        spent.
         """
         rows = list(self._history)
         if self.nfev and (not rows or rows[-1][0] != self.nfev):
@@ -320,7 +332,7 @@ class Optimizer:
             fun=self._best_f,
             nfev=self.nfev,
             nit=self.nit,
-            success=self.done,
+            success=self.nfev >= self.max_evals,
             message=message,
             history=history,
             method=self.name,
@@ -390,6 +402,7 @@ class Optimizer:
         # Operators may overflow (e.g. IZOA's spiral with a large k); the repair below handles
         # the inf/NaN that results, so the floating-point warnings are not useful here.
         with np.errstate(over="ignore", invalid="ignore"):
+            assert self._steps is not None
             try:
                 proposal = self._steps.send(reply)
             except StopIteration:
@@ -436,7 +449,7 @@ class Optimizer:
         i = int(F.argmin())
         if self._best_x is None or F[i] < self._best_f:
             # Every evaluation of this batch at which the best-so-far improved.
-            running = np.minimum.accumulate(F)
+            running = np.minimum(np.minimum.accumulate(F), self._best_f)  # best-so-far
             improved = np.empty(len(F), dtype=bool)
             improved[0] = running[0] < self._best_f
             np.less(running[1:], running[:-1], out=improved[1:])

@@ -25,10 +25,11 @@ def levy_sigma(beta: float) -> float:
 class IZOA(ZOA):
     """Improved ZOA (Xu & Wu 2025): ZOA with four components, each a switch.
 
-    1. ``tent_init``: Tent-chaotic initial population (section 3.1, eq 13). One chaotic
-       sequence per dimension, z_0 = rand, iterated down the N zebras,
-       z_{k+1} = ((2 z_k) mod 1 + r/N) mod 1, and x_k = L + (U - L) z_k for k = 1..N. (Without
-       the r/N term the doubling map collapses to 0 in float64 within ~54 steps.)
+    1. ``tent_init``: Tent-chaotic initial population (section 3.1, eq 13: the map in its
+       Bernoulli-shift form, with a random perturbation). One chaotic sequence per dimension,
+       z_0 = rand, iterated down the N zebras, z_{k+1} = ((2 z_k) mod 1 + r/N) mod 1, and
+       x_k = L + (U - L) z_k for k = 1..N. (Without the r/N term the doubling map collapses to
+       0 in float64 within ~54 steps.)
     2. ``levy_foraging``: adaptive weight and Lévy flight in the foraging phase (3.2):
        w(t) = 1 - (e^{t/T} - 1)/(e - 1) (eq 16), x_P = w x + r (PZ - I w x) (eq 17),
        x_new = x_P + 0.01 (x_max - x_min) s (eq 18), s a Mantegna Lévy step with beta = 1.5
@@ -57,8 +58,10 @@ class IZOA(ZOA):
         How often l, c2 and c3 of eqs 19-21 are drawn; the seed does not say. Default: once per
         zebra, as WOA, whose spiral inspired eq 19, draws l once per whale (A is then one
         spiral factor scaling the whole zebra); "per_dimension" draws them per coordinate, as
-        Mirjalili's sine-cosine code draws its r2, r3. The per-zebra reading is also the one
-        under which the seed's Table 2 results for F1 and F4 are approached.
+        Mirjalili's sine-cosine code draws its r2, r3. Measured here (F1-F8, 30 + 2·30·300
+        evaluations): per dimension, IZOA falls far behind ZOA on F4 (about -5300 against
+        -6100), contrary to the seed's Table 2 (-12346); per zebra it comes close (about
+        -11800).
     mutation_b : float, default 3.0
         b of eq 23, not given in the seed; 3 as in GAOT (Houck, Joines & Kay 1995).
     mutation_target : "S2" (default), "S1" or "both"
@@ -68,7 +71,9 @@ class IZOA(ZOA):
     levy_scale : "box" (default) or "position"
         x_max - x_min of eq 18, which the seed calls "the upper and lower bound in x_P": read as
         the search box U - L (the usual scaling of a Lévy step); "position" uses the largest
-        minus the smallest component of each zebra's x_P.
+        minus the smallest component of each zebra's x_P. Measured here: with "box" IZOA ends
+        behind ZOA on F1 and F2 (about 1e-128 against 1e-150 on F1), contrary to the seed's
+        Table 2; with "position" it reaches the seed's values (0 on F1, about 1e-224 on F2).
 
     Readings where the seed is silent: r is drawn per zebra and per dimension, Ps and h once
     per zebra (pseudo-code line 10), l, c2, c3 as ``spiral_draw`` says; the mutation acts on
@@ -109,7 +114,7 @@ class IZOA(ZOA):
         self._check_choice("spiral_draw", ("per_zebra", "per_dimension"))
         self._check_number("mutation_b", low=0.0, strict_low=True)
         self._check_choice("mutation_target", ("S2", "S1", "both"))
-        # Mantegna's algorithm is defined for 0 < beta <= 2.
+        # The Lévy index lies in (0, 2]; at 2, sin(pi) = 0 and the step vanishes.
         self._check_number("levy_beta", low=0.0, high=2.0, strict_low=True)
         self._check_number("levy_step", low=0.0)
         self._check_choice("levy_scale", ("box", "position"))

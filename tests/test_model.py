@@ -31,7 +31,8 @@ def mass_matrix(q, args=None):
 
 
 def coriolis_matrix(q, v, args=None):
-    _, _, _, c11, c12, c21, c22, _, _ = D.leg_matrices(*(args or human_args()), q[0], q[1], v[0], v[1])
+    _, _, _, c11, c12, c21, c22, _, _ = D.leg_matrices(
+        *(args or human_args()), q[0], q[1], v[0], v[1])
     return np.array([[c11, c12], [c21, c22]])
 
 
@@ -289,7 +290,7 @@ def test_weights_shift_the_balance():
     p = np.array([2.0, 12.0, 52.0])
     base = exo_env.AdmittanceTask("nominal").rollout(p).metrics
     torque_only = exo_env.AdmittanceTask(
-        "nominal", weights=Weights(rho_error=0.0, rho_torque=0.2)).rollout(p).metrics
+        "nominal", weights=Weights(rho_error=0.0, rho_torque=0.4)).rollout(p).metrics
     # the split is a left Riemann sum on the 1 ms grid; J itself is integrated by RK4
     assert torque_only["J"] == pytest.approx(base["J_torque"], rel=1e-3)
     assert base["J"] == pytest.approx(base["J_error"] + base["J_torque"], rel=1e-3)

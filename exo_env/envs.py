@@ -1,0 +1,734 @@
+"""Gymnasium environments of the admittance-tuning task.
+
+* :class:`ExoAdmittanceEnv` (``ExoAdmittance-v0``) — variable admittance: every control step
+  (10 ms) the action sets the admittance parameters (M_d, B_d, K_d); the reward is the negative
+  cost of eq. 24 accrued over the step.
+* :class:`ExoAdmittanceVectorEnv` — the same, ``num_envs`` at once, all advanced by one
+  compiled, parallel call (``gym.make_vec(..., vectorization_mode="vector_entry_point")``).
+* :class:`ExoAdmittanceTuningEnv` (``ExoAdmittanceTuning-v0``) — one step per episode: the
+  action is a parameter vector, the reward −J (a contextual bandit over patients).
+
+The physics is :mod:`exo_env.dynamics` (its docstring has the equations); the environments
+only call its kernels on preallocated arrays. Actions in [−1, 1] are mapped onto the parameter
+box log-uniformly by :func:`action_to_params` (inverse :func:`params_to_action`) — use them to
+feed a known parameter vector to an agent or to read a policy's action as parameters.
+
+    >>> import gymnasium as gym
+    >>> from exo_env.envs import params_to_action
+    >>> env = gym.make("exo_env:ExoAdmittance-v0")
+    >>> obs, info = env.reset(seed=0)
+    >>> a = params_to_action([2.0, 12.0, 52.0], env.unwrapped.bounds)
+    >>> obs, reward, terminated, truncated, info = env.step(a)
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from . import dynamics as D
+from .model import PackedScenarios, expand_admittance
+from .params import Scenario, Weights
+from .scenarios import get_scenario, sample_scenario
+from .task import JOINTS, PARAM_NAMES, SEED_BOUNDS, metrics_from_accumulators
+
+__all__ = [
+    "ExoAdmittanceEnv", "ExoAdmittanceVectorEnv", "ExoAdmittanceTuningEnv",
+    "action_to_params", "params_to_action", "OBSERVATION_NAMES",
+]
+
+
+# --- the action <-> parameter mapping ---------------------------------------------------------
+def action_to_params(action, bounds) -> np.ndarray:
+    """Parameters for actions in [−1, 1]^d: log-uniform on the box ``bounds`` (d, 2).
+
+    p = exp(log lo + (a + 1)/2 · (log hi − log lo)): −1 is the lower bound, +1 the upper and 0
+    the geometric mean (for the seed's box M_d 2.24, B_d 10, K_d 38.7). Log scale because each
+    parameter spans one to three decades and what matters is its ratio to the others. Actions
+    outside [−1, 1] are clipped; non-finite actions raise ValueError. Works on any leading
+    shape (..., d).
+    """
+    a = np.asarray(action, dtype=float)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"actions must be finite, got {a!r}")
+    return _to_params(np.clip(a, -1.0, 1.0), *_log_box(bounds))
+
+
+def _to_params(a, log_lo, log_span, out=None):
+    """The mapping itself, for actions already in [−1, 1]."""
+    return np.exp(log_lo + 0.5 * (a + 1.0) * log_span, out=out)
+
+
+def params_to_action(params, bounds) -> np.ndarray:
+    """The inverse of :func:`action_to_params` (float64; no clipping: parameters outside the
+    box give actions outside [−1, 1])."""
+    p = np.asarray(params, dtype=float)
+    if not np.all(np.isfinite(p) & (p > 0)):
+        raise ValueError(f"parameters must be finite and > 0, got {p!r}")
+    log_lo, log_span = _log_box(bounds)
+    return 2.0 * (np.log(p) - log_lo) / log_span - 1.0
+
+
+def _log_box(bounds):
+    b = np.asarray(bounds, dtype=float)
+    log_lo = np.log(b[..., 0])
+    return log_lo, np.log(b[..., 1]) - log_lo
+
+
+def _check_bounds(bounds, per_joint):
+    """The (d, 2) box from a (3, 2) one (M_d, B_d, K_d rows), repeated for hip and knee."""
+    box = SEED_BOUNDS if bounds is None else np.asarray(bounds, dtype=float)
+    if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] <= 0) \
+            or np.any(box[:, 0] >= box[:, 1]):
+        raise ValueError(f"bounds must be a (3, 2) array of 0 < low < high, got {box!r}")
+    return np.vstack([box, box]) if per_joint else box.copy()
+
+
+def _param_names(per_joint):
+    return tuple(f"{p}_{j}" for j in JOINTS for p in PARAM_NAMES) if per_joint else PARAM_NAMES
+
+
+# --- the observation ----------------------------------------------------------------------------
+#: Names of the observation entries before the parameters (which follow, normalised).
+OBSERVATION_NAMES = (
+    "q_e_hip", "q_e_knee", "dq_e_hip", "dq_e_knee", "q_r_hip", "q_r_knee",
+    "T_int_hip", "T_int_knee", "sin_phase", "cos_phase",
+)
+_O_Q, _O_V, _O_R, _O_T, _O_SIN, _O_COS, _O_P = 0, 2, 4, 6, 8, 9, 10
+#: The observation box (before the parameters): values outside it are clipped into it.
+_OBS_HIGH = np.array([math.pi, math.pi, 50.0, 50.0, 2 * math.pi, 2 * math.pi,
+                      500.0, 500.0, 1.0, 1.0])
+
+
+def _observation_space(dim):
+    high = np.concatenate([_OBS_HIGH, np.ones(dim)]).astype(np.float32)
+    return spaces.Box(-high, high, dtype=np.float32)
+
+
+def _resolve(choice, rng) -> Scenario:
+    """A Scenario from a name, a Scenario, or "sample" (drawn from ``rng``)."""
+    if isinstance(choice, str) and choice == "sample":
+        return sample_scenario(rng)
+    return get_scenario(choice)
+
+
+_NO_TRACE = np.empty((0, D.N_TRACE))
+
+
+class _Episodes:
+    """``n`` simulated episodes side by side: the state every environment here keeps.
+
+    Arrays (one row per episode) are the kernels' own: ``x`` state, ``k`` step counter,
+    ``status``, ``acc`` metrics (``acc[:, M_J]`` the fitness so far), ``adm`` the admittance in
+    force. ``action`` holds the current parameters normalised to [−1, 1] and ``params`` the same
+    in physical units (d columns). Episode i reads the packed scenario ``sp[slot[i]]``,
+    ``tables[slot[i]]``: a small bank with one slot per distinct scenario in use, so that 1 000
+    episodes of one scenario share one reference table, and sampled patients reuse the slots of
+    the ones they replace.
+    """
+
+    def __init__(self, n, bounds, weights, control_dt):
+        self.n = n
+        self.bounds = bounds
+        self.dim = len(bounds)
+        self.weights = weights
+        self.control_dt = control_dt
+        self.n_sub = None  # integration steps per control step, fixed by the first scenario
+        self.x = np.zeros((n, D.N_STATE))
+        self.k = np.zeros(n, np.int64)
+        self.status = np.full(n, D.FINISHED, np.int64)
+        self.acc = np.zeros((n, D.N_METRICS))
+        self._log_lo, self._log_span = _log_box(bounds)
+        self.action = np.zeros((n, self.dim))
+        self.params = _to_params(self.action, self._log_lo, self._log_span)
+        self.adm = np.ascontiguousarray(expand_admittance(self.params))
+        self._centre = self.params[0].copy()
+        self.scenario: list[Scenario | None] = [None] * n
+        self.phase_rate = np.zeros(n)  # dt / stride: gait phase per integration step
+        self.slot = np.full(n, -1, np.int64)
+        self.sp = np.zeros((0, D.N_PARAMS))
+        self.tables = np.zeros((0, 1, D.N_REF))
+        self._slot_of: dict[Any, int] = {}  # scenario -> slot
+        self._key: list[Any] = []  # slot -> scenario
+        self._users: list[int] = []  # slot -> number of episodes reading it
+        self._work = np.empty((6, D.N_STATE))
+        self._obs = np.empty((n, _O_P + self.dim))
+        self._high = np.concatenate([_OBS_HIGH, np.ones(self.dim)])
+
+    # --- starting episodes ---------------------------------------------------------------------
+    def start(self, i, scenario: Scenario):
+        """Put episode i at t = 0 of ``scenario``, parameters at the centre of the box."""
+        n_sub = round(self.control_dt / scenario.sim.dt)
+        if n_sub < 1 or abs(n_sub * scenario.sim.dt - self.control_dt) > 1e-9 * self.control_dt:
+            raise ValueError(
+                f"control_dt={self.control_dt} must be a whole multiple of the scenario's "
+                f"integration step Simulation.dt={scenario.sim.dt}")
+        if self.n_sub is None:
+            self.n_sub = n_sub
+        elif n_sub != self.n_sub:
+            raise ValueError(
+                f"all episodes of a vector environment need the same Simulation.dt; scenario "
+                f"{scenario.name!r} has {scenario.sim.dt}, the others "
+                f"{self.control_dt / self.n_sub}")
+        if self.slot[i] >= 0:
+            self._users[self.slot[i]] -= 1
+        slot = self._load(scenario)
+        self._users[slot] += 1
+        self.slot[i] = slot
+        self.scenario[i] = scenario
+        self.phase_rate[i] = scenario.sim.dt / scenario.gait.stride_time
+        D.initial_state(self.sp[slot], self.tables[slot], self.x[i])
+        D.reset_metrics(self.acc[i])
+        self.k[i] = 0
+        self.status[i] = D.RUNNING
+        self.action[i] = 0.0
+        self.params[i] = self._centre
+        self.adm[i] = expand_admittance(self._centre)
+
+    def _load(self, scenario) -> int:
+        """The bank slot holding ``scenario``, packing it into a free (or new) slot if needed."""
+        try:
+            key = scenario
+            slot = self._slot_of.get(key)
+        except TypeError:  # unhashable (e.g. numpy gait coefficients): never shared
+            key, slot = object(), None
+        if slot is not None:
+            return slot
+        packed = PackedScenarios([scenario], self.weights)
+        free = [j for j, users in enumerate(self._users) if users == 0]
+        if free:
+            slot = free[0]
+            self._slot_of.pop(self._key[slot], None)
+        else:
+            slot = len(self._users)
+            self._users.append(0)
+            self._key.append(None)
+            self.sp = np.concatenate([self.sp, np.zeros((1, D.N_PARAMS))])
+            self.tables = np.concatenate(
+                [self.tables, np.zeros((1, *self.tables.shape[1:]))])
+        rows = packed.tables.shape[1]
+        if rows > self.tables.shape[1]:
+            grown = np.zeros((len(self._users), rows, D.N_REF))
+            grown[:, :self.tables.shape[1]] = self.tables
+            self.tables = grown
+        self.sp[slot] = packed.sp[0]
+        self.tables[slot, :rows] = packed.tables[0]
+        self._key[slot] = key
+        self._slot_of[key] = slot
+        return slot
+
+    # --- stepping -------------------------------------------------------------------------------
+    def set_actions(self, actions):
+        """Set the parameters of the running episodes from their actions (n, d); clipped to
+        [−1, 1]. Rows of finished episodes are ignored (they are about to be reset)."""
+        a = np.asarray(actions, dtype=float).reshape(self.n, self.dim)
+        if (self.status != D.RUNNING).any():  # finished episodes keep their parameters
+            a = np.where((self.status == D.RUNNING)[:, None], a, self.action)
+        if not np.isfinite(a).all():
+            i = int(np.argwhere(~np.isfinite(a))[0, 0])
+            where = f" (env {i})" if self.n > 1 else ""
+            raise ValueError(f"action{where} must be finite, got {a[i]!r}")
+        np.minimum(np.maximum(a, -1.0, out=self.action), 1.0, out=self.action)
+        _to_params(self.action, self._log_lo, self._log_span, out=self.params)
+        if self.dim == 3:  # the same (M_d, B_d, K_d) at both joints
+            self.adm[:, :3] = self.params
+            self.adm[:, 3:] = self.params
+        else:
+            self.adm[:] = self.params
+
+    def advance(self, n_sub=None) -> np.ndarray:
+        """Integrate every running episode over one control step (or ``n_sub`` integration
+        steps); returns each episode's reward −ΔJ (0 for episodes not running)."""
+        n_sub = self.n_sub if n_sub is None else n_sub
+        j_before = self.acc[:, D.M_J].copy()
+        if self.n == 1:  # the serial kernel: no thread start-up for a single episode
+            if self.status[0] == D.RUNNING:
+                s = self.slot[0]
+                self.k[0], self.status[0] = D.advance(
+                    self.x[0], self.k[0], n_sub, self.adm[0], self.sp[s], self.tables[s], True,
+                    self.acc[0], _NO_TRACE, self._work)
+        else:
+            D.advance_batch(self.x, self.k, self.status, n_sub, self.adm, self.sp, self.tables,
+                            self.slot, True, self.acc)
+        return j_before - self.acc[:, D.M_J]
+
+    def observe(self) -> np.ndarray:
+        """The observations (n, 10 + d) as float32, clipped into the observation box."""
+        x, o = self.x, self._obs
+        ref = self.tables[self.slot, 2 * self.k]
+        o[:, _O_Q:_O_Q + 2] = x[:, D.X_QE:D.X_QE + 2]
+        o[:, _O_V:_O_V + 2] = x[:, D.X_VE:D.X_VE + 2]
+        o[:, _O_R:_O_R + 2] = ref[:, D.R_QD:D.R_QD + 2] + x[:, D.X_DQ:D.X_DQ + 2]
+        o[:, _O_T:_O_T + 2] = x[:, D.X_TF:D.X_TF + 2]
+        angle = 2.0 * np.pi * np.mod(self.k * self.phase_rate, 1.0)
+        o[:, _O_SIN] = np.sin(angle)
+        o[:, _O_COS] = np.cos(angle)
+        o[:, _O_P:] = self.action
+        # a failed run may end beyond the box (or non-finite: NaN becomes the lower bound)
+        np.fmin(np.fmax(o, -self._high, out=o), self._high, out=o)
+        return o.astype(np.float32)
+
+    def metrics(self, i) -> dict:
+        return metrics_from_accumulators(self.acc[i], int(self.status[i]))
+
+    def draw(self, renderer, i):
+        """Draw episode i with ``renderer`` (a :class:`exo_env.render.LegRenderer`)."""
+        sp, x, k = self.sp[self.slot[i]], self.x[i], int(self.k[i])
+        ref = self.tables[self.slot[i], 2 * k]
+        q_ref = ref[D.R_QD:D.R_QD + 2] + x[D.X_DQ:D.X_DQ + 2]
+        p = self.params[i]
+        if self.dim == 3:
+            text = f"M_d {p[0]:.2f}  B_d {p[1]:.1f}  K_d {p[2]:.1f}"
+        else:
+            text = (f"hip {p[0]:.2f} / {p[1]:.1f} / {p[2]:.1f}   "
+                    f"knee {p[3]:.2f} / {p[4]:.1f} / {p[5]:.1f}")
+        clean = np.nan_to_num(x, posinf=0.0, neginf=0.0)
+        return renderer.draw(
+            l1=sp[D.L1], l2=sp[D.L2], cuffs=(sp[D.S_R1], sp[D.S_R2]),
+            q_wearer=clean[D.X_QH:D.X_QH + 2], q_exo=clean[D.X_QE:D.X_QE + 2],
+            q_ref=np.nan_to_num(q_ref), torque=clean[D.X_TF:D.X_TF + 2],
+            lines=(f"{self.scenario[i].name}   t = {k * sp[D.DT]:.2f} s", text),
+            failed=self.status[i] == D.FAILED)
+
+
+def _make_renderer(mode, fps):
+    from .render import LegRenderer
+
+    return LegRenderer(mode, fps=fps)
+
+
+def _check_common(scenario, weights, control_dt, render_mode, modes):
+    if not (isinstance(scenario, str) and scenario == "sample"):
+        get_scenario(scenario)  # fail early on an unknown name
+    weights = Weights() if weights is None else weights
+    if not isinstance(weights, Weights):
+        raise TypeError(f"weights must be exo_env.Weights, got {type(weights).__name__}")
+    if not (isinstance(control_dt, (int, float)) and math.isfinite(control_dt)
+            and control_dt > 0):
+        raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+    if render_mode is not None and render_mode not in modes:
+        raise ValueError(f"render_mode must be None or one of {modes}, got {render_mode!r}")
+    return weights
+
+
+class ExoAdmittanceEnv(gym.Env):
+    r"""Variable admittance control of a lower-limb rehabilitation exoskeleton.
+
+    ## Description
+
+    A wearer's swing leg (hip and knee, 2 links) is strapped at thigh and shank to a 2-link
+    exoskeleton walking a prescribed gait q_d (Winter's). The interaction torque T_int the
+    straps pass, filtered by the torque sensor, drives the admittance filter (seed eqs 2–4)
+
+        M_d Δq̈ + B_d Δq̇ + K_d Δq = −T_f (T_int as sensed),      q_r = q_d + Δq,
+
+    and the exoskeleton's inner position loop tracks q_r with saturating actuators. The wearer
+    pushes toward an intended gait that differs from q_d (amplitude, offset, phase, cadence;
+    see :class:`exo_env.Wearer`). Small M_d against the stiff straps makes the loop unstable.
+    The agent chooses (M_d, B_d, K_d) every ``control_dt``, so it can vary the admittance over
+    the gait cycle: low where the wearer should lead, stiff where the exoskeleton should. The
+    equations are in :mod:`exo_env.dynamics`; every constant is a documented field of the
+    scenario (:mod:`exo_env.params`).
+
+    ## Action Space
+
+    ``Box(-1, 1, (d,), float32)``, d = 3 — (M_d, B_d, K_d) for both joints — or d = 6 with
+    ``per_joint=True`` — (M_d, B_d, K_d) of the hip, then of the knee. Each entry maps onto its
+    range log-uniformly (:func:`action_to_params`): −1 is the lower bound, +1 the upper, 0 the
+    geometric mean. Default ranges (the seed's box): M_d 0.1–50 kg·m², B_d 1–100 N·m·s/rad,
+    K_d 10–150 N·m/rad. Actions outside [−1, 1] are clipped; a non-finite action raises
+    ValueError. The parameters hold for the whole control step.
+
+    ## Observation Space
+
+    ``Box(float32)`` of shape (10 + d,): what the exoskeleton's controller measures. Values
+    beyond the bounds below (possible only in the step that ends a run for instability) are
+    clipped into them; a NaN becomes the lower bound.
+
+    | Num    | Observation                                             | Unit  | Bounds  |
+    |--------|---------------------------------------------------------|-------|---------|
+    | 0, 1   | exoskeleton joint angles q_e (hip, knee) — encoders      | rad   | ±π      |
+    | 2, 3   | exoskeleton joint velocities q̇_e                        | rad/s | ±50     |
+    | 4, 5   | reference the inner loop tracks, q_r = q_d + Δq         | rad   | ±2π     |
+    | 6, 7   | sensed (low-pass filtered) interaction torque T_int     | N·m   | ±500    |
+    | 8, 9   | sin and cos of 2π·(gait phase), phase = t / T_stride    | –     | ±1      |
+    | 10 ... | the current parameters, normalised as the action is     | –     | ±1      |
+
+    Angles: the hip's is the thigh's angle from the downward vertical (flexion +), the knee's
+    its flexion. T_int is the load the wearer puts on the exoskeleton (the seed's sign); the
+    wearer pushes with −T_int. The wearer's own angles are *not* observed. The names are
+    :data:`OBSERVATION_NAMES` followed by ``env.names``.
+
+    ## Rewards
+
+    −(J after − J before) over the control step, J the seed's fitness (eq. 24):
+    J = ∫ ρ1 (|e_hip| + |e_knee|) + ρ2 (|T_int,hip| + |T_int,knee|) dt with e = q_d − q_e
+    (defaults ρ1 = 20 per rad·s, ρ2 = 0.2 per N·m·s; :class:`exo_env.Weights`). The rewards of an
+    episode sum to −J, so an episode held at constant parameters returns exactly
+    −``AdmittanceTask(scenario)(params)``. J is capped at ``unstable_cost × horizon``; when the
+    run goes unstable, that step's reward brings the return to the documented penalty
+    −unstable_cost · T_h · (2 − t_fail / T_h), worse than every stable episode.
+
+    ## Starting State
+
+    Wearer and exoskeleton strapped together at rest on the gait, at q_d(0) with q̇_d(0), the
+    actuators holding their commanded torque, the sensor reading zero, Δq = 0; parameters at
+    the centre of the box (action 0). The start is deterministic; only the scenario can be
+    random (``"sample"``).
+
+    ## Episode End
+
+    * Truncation: the horizon, ``Simulation.strides`` strides (2 × 1.4 s = 280 steps on
+      "nominal").
+    * Termination: the safety supervisor stops an unstable run — non-finite state, a joint
+      beyond its angle or speed limit, or sustained chatter (:class:`exo_env.Simulation`).
+
+    ## Arguments
+
+    * ``scenario``: a name from ``exo_env.SCENARIOS``, a :class:`exo_env.Scenario`, or
+      ``"sample"`` — a new random patient (:func:`exo_env.sample_scenario`) at every reset,
+      drawn from the environment's ``np_random``.
+    * ``per_joint``: separate hip and knee parameters (d = 6).
+    * ``weights``: :class:`exo_env.Weights` (ρ1, ρ2, the penalty).
+    * ``bounds``: the (3, 2) box of (M_d, B_d, K_d); default the seed's.
+    * ``control_dt``: seconds per step, a multiple of the 1 ms integration step (default 0.01).
+    * ``render_mode``: ``"rgb_array"`` (480×480×3 uint8 frames) or ``"human"`` (a pygame
+      window at real time).
+
+    ``reset(seed=..., options={"scenario": name | Scenario | "sample"})`` picks the scenario of
+    that episode only; later resets return to the constructor's choice.
+
+    ``info`` of every step: ``"params"`` (the parameters in force, physical units, shape (d,))
+    and ``"stable"``; at the end of the episode also the metrics of
+    :meth:`exo_env.AdmittanceTask.evaluate` (J, its two terms, peak/RMS interaction torque,
+    RMS tracking and inner-loop errors per joint, ``t_end``). ``reset`` returns ``"params"``,
+    ``"stable"`` and ``"scenario"`` (its name).
+
+    ## Vectorized environment
+
+    ``gym.make_vec("ExoAdmittance-v0", num_envs=64, vectorization_mode="vector_entry_point")``
+    gives :class:`ExoAdmittanceVectorEnv`: the same episodes, step for step, as ``"sync"``.
+
+    ## Version History
+
+    * v0: initial version.
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+
+    def __init__(self, scenario="nominal", *, per_joint: bool = False,
+                 weights: Weights | None = None, bounds=None, control_dt: float = 0.01,
+                 render_mode: str | None = None):
+        self.weights = _check_common(scenario, weights, control_dt, render_mode,
+                                     self.metadata["render_modes"])
+        self.scenario = scenario
+        self.per_joint = bool(per_joint)
+        self.bounds = _check_bounds(bounds, self.per_joint)
+        self.names = _param_names(self.per_joint)
+        self.dim = len(self.names)
+        self.control_dt = float(control_dt)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_dt}
+        self.action_space = spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
+        self.observation_space = _observation_space(self.dim)
+        self._ep = _Episodes(1, self.bounds, self.weights, self.control_dt)
+        self._renderer = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        choice = (options or {}).get("scenario", self.scenario)
+        self._ep.start(0, _resolve(choice, self.np_random))
+        if self.render_mode == "human":
+            self.render()
+        return self._ep.observe()[0], self._reset_info()
+
+    @property
+    def current_scenario(self) -> Scenario | None:
+        """The scenario of the current episode (None before the first reset)."""
+        return self._ep.scenario[0]
+
+    def _reset_info(self):
+        return {"params": self._ep.params[0].copy(), "stable": True,
+                "scenario": self._ep.scenario[0].name}
+
+    def step(self, action):
+        ep = self._ep
+        if ep.scenario[0] is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        if ep.status[0] != D.RUNNING:
+            gym.logger.warn("step() called after the episode ended; call reset() first.")
+        ep.set_actions(action)
+        reward = float(ep.advance()[0])
+        status = ep.status[0]
+        terminated, truncated = bool(status == D.FAILED), bool(status == D.FINISHED)
+        info = {"params": ep.params[0].copy(), "stable": not terminated}
+        if terminated or truncated:
+            info.update(ep.metrics(0))
+        if self.render_mode == "human":
+            self.render()
+        return ep.observe()[0], reward, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render mode; create the environment with "
+                'render_mode="rgb_array" or "human".')
+            return None
+        if self._ep.scenario[0] is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        if self._renderer is None:
+            self._renderer = _make_renderer(self.render_mode, self.metadata["render_fps"])
+        return self._ep.draw(self._renderer, 0)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class ExoAdmittanceVectorEnv(VectorEnv):
+    """``num_envs`` copies of :class:`ExoAdmittanceEnv` stepped together.
+
+    All episodes advance in one compiled call, parallel over the batch
+    (:func:`exo_env.dynamics.advance_batch`). Same arguments, spaces (batched), rewards and
+    info keys as the single environment, and the semantics of Gymnasium's ``SyncVectorEnv``:
+    next-step autoreset (the step after an episode ends resets it, returning its first
+    observation with reward 0 and both flags False; the action is ignored), ``reset(seed=s)``
+    seeds episode i with s + i (a list gives one seed per episode), reset options apply to
+    every episode (``"reset_mask"`` resets only some). An autoreset episode starts the
+    constructor's scenario (a fresh sample for ``"sample"``). ``render()`` returns a tuple of
+    frames.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 100,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs: int = 1, scenario="nominal", *, per_joint: bool = False,
+                 weights: Weights | None = None, bounds=None, control_dt: float = 0.01,
+                 render_mode: str | None = None):
+        if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
+            raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        self.weights = _check_common(scenario, weights, control_dt, render_mode,
+                                     self.metadata["render_modes"])
+        self.num_envs = int(num_envs)
+        self.scenario = scenario
+        self.per_joint = bool(per_joint)
+        self.bounds = _check_bounds(bounds, self.per_joint)
+        self.names = _param_names(self.per_joint)
+        self.dim = len(self.names)
+        self.control_dt = float(control_dt)
+        self.render_mode = render_mode
+        self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_dt}
+        self.single_action_space = spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
+        self.single_observation_space = _observation_space(self.dim)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self._ep = _Episodes(self.num_envs, self.bounds, self.weights, self.control_dt)
+        self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._renderers = None
+
+    def _rng(self, i):
+        if self._rngs[i] is None:
+            self._rngs[i], _ = seeding.np_random()
+        return self._rngs[i]
+
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
+        n = self.num_envs
+        if seed is None:
+            seeds = [None] * n
+        elif isinstance(seed, (int, np.integer)):
+            super().reset(seed=int(seed))
+            seeds = [int(seed) + i for i in range(n)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != n:
+                raise ValueError(
+                    f"a list of seeds must have num_envs={n} entries, got {len(seeds)}")
+        options = dict(options or {})
+        mask = options.pop("reset_mask", None)
+        if mask is None:
+            mask = np.ones(n, dtype=bool)
+        elif not (isinstance(mask, np.ndarray) and mask.dtype == np.bool_ and mask.shape == (n,)
+                  and mask.any()):
+            raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with a "
+                             f"True entry, got {mask!r}")
+        choice = options.get("scenario", self.scenario)
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None:
+                self._rngs[i], _ = seeding.np_random(seeds[i])
+            self._ep.start(i, _resolve(choice, self._rng(i)))
+        self._autoreset[mask] = False
+        obs = self._ep.observe()
+        started = mask.copy()
+        return obs, self._infos(np.zeros(n, dtype=bool), started)
+
+    def step(self, actions):
+        ep = self._ep
+        if ep.scenario[0] is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        restart = self._autoreset.copy()
+        ep.set_actions(actions)
+        rewards = ep.advance()
+        for i in np.flatnonzero(restart):
+            ep.start(i, _resolve(self.scenario, self._rng(i)))
+        terminated = ep.status == D.FAILED
+        truncated = ep.status == D.FINISHED
+        ended = terminated | truncated
+        self._autoreset = ended
+        return ep.observe(), rewards, terminated, truncated, self._infos(ended, restart)
+
+    def _infos(self, ended, started):
+        """The infos SyncVectorEnv would assemble from the single environments': arrays with
+        ``_key`` masks."""
+        n, ep = self.num_envs, self._ep
+        every = np.ones(n, dtype=bool)
+        infos = {"params": ep.params.copy(), "_params": every,
+                 "stable": ep.status != D.FAILED, "_stable": every.copy()}
+        if started.any():
+            names = np.full(n, None, dtype=object)
+            for i in np.flatnonzero(started):
+                names[i] = ep.scenario[i].name
+            infos["scenario"], infos["_scenario"] = names, started.copy()
+        for i in np.flatnonzero(ended):
+            for key, value in ep.metrics(i).items():
+                if key not in infos:
+                    infos[key] = np.zeros(n, dtype=type(value))
+                    infos[f"_{key}"] = np.zeros(n, dtype=bool)
+                infos[key][i] = value
+                infos[f"_{key}"][i] = True
+        return infos
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn('render() called without a render mode; use render_mode="rgb_array".')
+            return None
+        if self._ep.scenario[0] is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        if self._renderers is None:
+            self._renderers = [_make_renderer(self.render_mode, self.metadata["render_fps"])
+                               for _ in range(self.num_envs)]
+        return tuple(self._ep.draw(r, i) for i, r in enumerate(self._renderers))
+
+    def close_extras(self, **kwargs):
+        for r in self._renderers or ():
+            r.close()
+        self._renderers = None
+
+
+class ExoAdmittanceTuningEnv(gym.Env):
+    """Admittance tuning as a one-step episode: a parameter vector in, −J out.
+
+    ## Description
+
+    The optimisation task of :class:`exo_env.AdmittanceTask` for RL and bandit algorithms:
+    each episode is one whole simulated walk (2 strides) at constant parameters.
+
+    ## Action Space
+
+    ``Box(-1, 1, (d,), float32)`` mapped onto the parameter box exactly as in
+    :class:`ExoAdmittanceEnv` (:func:`action_to_params`); d = 3 or 6 (``per_joint``).
+
+    ## Observation Space
+
+    ``Box(float32)`` of shape (3,), what a clinician knows about the session before it starts:
+
+    | Num | Observation            | Unit | Bounds    |
+    |-----|------------------------|------|-----------|
+    | 0   | wearer's body mass     | kg   | 30 – 200  |
+    | 1   | wearer's height        | m    | 1.0 – 2.5 |
+    | 2   | treadmill stride time  | s    | 0.5 – 5   |
+
+    Constant for a fixed scenario; with ``"sample"`` it is the context of a contextual bandit.
+    The same observation is returned by ``reset`` and ``step``.
+
+    ## Rewards
+
+    −J (seed eq. 24, :class:`exo_env.Weights`) of the episode: identical to
+    ``-AdmittanceTask(scenario)(params)``. Unstable parameters score the finite penalty.
+
+    ## Episode End
+
+    Every step terminates (``terminated=True``). Stepping again without ``reset`` evaluates
+    the new action on the same scenario.
+
+    ## Arguments
+
+    ``scenario``, ``per_joint``, ``weights``, ``bounds``, ``render_mode`` as for
+    :class:`ExoAdmittanceEnv`; reset options too (``{"scenario": ...}``). ``info`` of a step:
+    the metrics (as :meth:`exo_env.AdmittanceTask.evaluate`) and ``"params"``. ``render()``
+    draws the last instant of the evaluated walk (the start pose before any step).
+    """
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 4}
+    _OBS_LOW = np.array([30.0, 1.0, 0.5], dtype=np.float32)
+    _OBS_HIGH = np.array([200.0, 2.5, 5.0], dtype=np.float32)
+
+    def __init__(self, scenario="nominal", *, per_joint: bool = False,
+                 weights: Weights | None = None, bounds=None, render_mode: str | None = None):
+        self.weights = _check_common(scenario, weights, 1.0, render_mode,
+                                     self.metadata["render_modes"])
+        self.scenario = scenario
+        self.per_joint = bool(per_joint)
+        self.bounds = _check_bounds(bounds, self.per_joint)
+        self.names = _param_names(self.per_joint)
+        self.dim = len(self.names)
+        self.render_mode = render_mode
+        self.action_space = spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
+        self.observation_space = spaces.Box(self._OBS_LOW, self._OBS_HIGH, dtype=np.float32)
+        self._ep = None
+        self._obs = None
+        self._renderer = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        choice = (options or {}).get("scenario", self.scenario)
+        scenario = _resolve(choice, self.np_random)
+        if self._ep is None or self._ep.control_dt != scenario.sim.dt:
+            # advanced by a whole episode at once (step), so its "control step" is one dt
+            self._ep = _Episodes(1, self.bounds, self.weights, scenario.sim.dt)
+        self._ep.start(0, scenario)
+        s = scenario
+        self._obs = np.clip(
+            np.array([s.leg.body_mass, s.leg.height, s.gait.stride_time], dtype=np.float32),
+            self._OBS_LOW, self._OBS_HIGH)
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), {"scenario": scenario.name}
+
+    def step(self, action):
+        if self._ep is None:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        ep = self._ep
+        ep.start(0, ep.scenario[0])
+        ep.set_actions(action)
+        ep.advance(n_sub=ep.scenario[0].n_steps)
+        info = ep.metrics(0)
+        info["params"] = ep.params[0].copy()
+        if self.render_mode == "human":
+            self.render()
+        return self._obs.copy(), -info["J"], True, False, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(
+                "render() called without a render mode; create the environment with "
+                'render_mode="rgb_array" or "human".')
+            return None
+        if self._ep is None:
+            raise gym.error.ResetNeeded("call reset() before render()")
+        if self._renderer is None:
+            self._renderer = _make_renderer(self.render_mode, self.metadata["render_fps"])
+        return self._ep.draw(self._renderer, 0)
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,658 @@
+"""``python -m harness bench``: the performance figures of issue 5, each a ratio against a
+baseline measured in the same invocation.
+
+Machines are noisy (and often shared), so every figure is measured next to its baseline, in the
+same process or back to back, with repeats where they are cheap; the median is reported. Where
+two configurations are compared, their repeats are interleaved (A B A B ...) so that a change
+of load hits both. The table is printed and written to ``results/bench.csv`` (``--out``) after
+``#`` lines describing the machine: CPU, cores, load, versions, git commit, date; read it with
+``pandas.read_csv(path, comment="#")``.
+
+Figures (``--only`` takes the group names in brackets):
+
+[exo]     episodes/s of ``AdmittanceTask`` (nominal scenario, default horizon) on one core (numba
+          threads = 1, one call on a seeded batch in the search box, after warm-up), against
+          the scipy reference (:mod:`exo_env.reference`, 2-3 episodes: ~2 s each); the same
+          batch with threads = cores, against one core.
+[env]     ``ExoAdmittance-v0`` steps/s, single env, against Gymnasium's ``Pendulum-v1`` (same
+          number of steps, actions drawn beforehand from each env's seeded action space,
+          reset on termination or truncation).
+[vector]  the native vector env (``vector_entry_point``), 64 envs, env-steps/s, against
+          ``SyncVectorEnv`` of 64 of ours.
+[mealpy]  wall time of zoa, pso, gwo and woa on F1 (30-D, 18 030 evaluations, population 30)
+          against mealpy 3's ``Original*`` at the same budget (its epochs set so that its
+          schedule matches: ZOA evaluates 2 x pop per epoch, the others pop), each objective
+          call counted.
+[study]   ``python -m harness run paper-table2`` reduced to ``--runs 2``, in a temporary folder:
+          ``--executor process --workers <cores>`` against ``--executor serial`` (whole
+          command, report included).
+[fresh]   the first evaluation in a fresh process with a warm numba cache (after one warm-up
+          process): import + construction + first J, and the process's total wall time.
+[machine] (always) how much parallelism the machine gives right now: ``cores`` pure-Python
+          processes at once against one alone; context for the all-core figures.
+
+``--quick`` (about 30 s) shrinks batches, repeats and the study; its figures are a smoke test,
+not the measurement. Exit status: 0 every target met, 1 a target missed or a figure could not be
+measured (the table says which), 2 a bad flag.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import csv
+import datetime as _dt
+import importlib.metadata
+import io
+import logging
+import math
+import os
+import platform
+import re
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+GROUPS = ("exo", "env", "vector", "mealpy", "study", "fresh")
+DEFAULT_OUT = Path("results") / "bench.csv"
+COLUMNS = ("id", "figure", "value", "unit", "baseline", "baseline_what", "ratio", "target",
+           "result", "repeats", "note")
+SEED = 2025
+MEALPY_METHODS = {"zoa": "OriginalZOA", "pso": "OriginalPSO", "gwo": "OriginalGWO",
+                  "woa": "OriginalWOA"}
+F1_DIM, F1_BUDGET, POP = 30, 18030, 30
+
+
+@dataclass
+class Settings:
+    quick: bool
+    cores: int
+    repeats: int
+    exo_batch: int
+    ref_episodes: int
+    env_steps: int
+    vec_envs: int
+    vec_steps: int
+    mealpy_repeats: int
+    study_args: tuple[str, ...]
+    fresh_repeats: int
+
+    @classmethod
+    def make(cls, quick: bool, repeats: int | None) -> Settings:
+        cores = _cores()
+        if quick:
+            return cls(quick, cores, repeats or 3, 128, 1, 2000, 64, 40, 1,
+                       ("--runs", "1", "--problems", "F1", "--methods", "zoa", "pso"),
+                       repeats or 1)
+        return cls(quick, cores, repeats or 5, 512, 3, 10000, 64, 200, 3,
+                   ("--runs", "2"), repeats or 3)
+
+
+@dataclass
+class Row:
+    id: str
+    figure: str
+    value: float | None
+    unit: str
+    baseline: float | None = None
+    baseline_what: str = ""
+    ratio: float | None = None
+    target: str = ""
+    result: str = "INFO"  # PASS, FAIL, INFO (no target) or ERROR (could not be measured)
+    repeats: str = ""
+    note: str = ""
+
+
+@dataclass
+class Bench:
+    settings: Settings
+    rows: list[Row] = field(default_factory=list)
+
+    def add(self, row: Row) -> None:
+        self.rows.append(row)
+        print(f"  {row.figure}: {_fmt(row.value)} {row.unit}"
+              + (f" vs {_fmt(row.baseline)} -> {_fmt(row.ratio)}x" if row.ratio is not None else "")
+              + f"  [{row.result}]", file=sys.stderr, flush=True)
+
+
+# ------------------------------------------------------------------------------------ helpers
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _median(values: Sequence[float]) -> float:
+    return float(statistics.median(values))
+
+
+def _fmt(x: float | None) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "-"
+    ax = abs(x)
+    if ax >= 100:
+        return f"{x:,.0f}"
+    if ax >= 10:
+        return f"{x:.1f}"
+    if ax >= 0.1:
+        return f"{x:.2f}"
+    return f"{x:.3g}"
+
+
+def _spread(values: Sequence[float]) -> str:
+    return f"{len(values)}: {_fmt(min(values))}..{_fmt(max(values))}"
+
+
+def _judge(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def _timed(fn: Callable[[], Any]) -> float:
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def _interleaved(fns: dict[str, Callable[[], Any]], repeats: int) -> dict[str, list[float]]:
+    """Wall times of each function, ``repeats`` rounds of A B C ..."""
+    times: dict[str, list[float]] = {name: [] for name in fns}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            times[name].append(_timed(fn))
+    return times
+
+
+def _version(dist: str) -> str:
+    try:
+        return importlib.metadata.version(dist)
+    except importlib.metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _loadavg() -> str:
+    try:
+        return " ".join(f"{v:.2f}" for v in os.getloadavg())
+    except OSError:
+        return "unknown"
+
+
+def machine(settings: Settings) -> dict[str, str]:
+    import numba
+
+    from harness import provenance
+
+    return {
+        "cpu": _cpu_model(),
+        "cores": f"{settings.cores} usable (os.cpu_count() = {os.cpu_count()})",
+        "load average (1, 5, 15 min) at start": _loadavg(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "numpy": _version("numpy"),
+        "scipy": _version("scipy"),
+        "numba": f"{_version('numba')} (max threads {numba.config.NUMBA_NUM_THREADS})",
+        "gymnasium": _version("gymnasium"),
+        "torch": _version("torch"),
+        "mealpy": _version("mealpy"),
+        "toolkit": provenance.version(),
+        "git commit": provenance.git_commit() or "unknown",
+        "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "mode": "quick (smoke test, not the measurement)" if settings.quick else "full",
+    }
+
+
+# ------------------------------------------------------------------------------------ figures
+
+
+def bench_machine(b: Bench) -> None:
+    """Pure-Python CPU work in ``cores`` processes at once vs one alone: the parallelism the
+    machine gives right now (another user's job on a shared machine shows up here)."""
+    n = b.settings.cores
+    loops = 1_500_000 if b.settings.quick else 4_000_000
+    code = ("import time\nt = time.perf_counter()\ns = 0\n"
+            f"for i in range({loops}): s += i\nprint(time.perf_counter() - t)")
+
+    def run(k: int) -> float:
+        procs = [subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+                 for _ in range(k)]
+        return max(float(p.communicate()[0]) for p in procs)  # each child's own loop time
+
+    times: dict[str, list[float]] = {"one": [], "all": []}
+    for _ in range(2 if b.settings.quick else 3):
+        times["one"].append(run(1))
+        times["all"].append(run(n))
+    one, all_ = _median(times["one"]), _median(times["all"])
+    capacity = n * one / all_
+    b.add(Row("machine_parallelism", f"machine: parallel capacity, {n} busy processes vs 1",
+              capacity, "x", 1.0, "1 process", capacity / 1.0, f"(ideal {n})", "INFO",
+              _spread(times["all"]),
+              f"{n} pure-Python loops at once took {_fmt(all_)} s each vs {_fmt(one)} s alone; "
+              f"load average {_loadavg()}"))
+
+
+def bench_exo(b: Bench) -> None:
+    import numba
+    import numpy as np
+
+    import exo_env
+    from exo_env.reference import ReferenceModel
+
+    s = b.settings
+    task = exo_env.AdmittanceTask("nominal")
+    scenario = task.scenarios[0]
+    rng = np.random.default_rng(SEED)
+    low, high = task.bounds[:, 0], task.bounds[:, 1]
+    P = low + (high - low) * rng.random((s.exo_batch, task.dim))
+    max_threads = numba.config.NUMBA_NUM_THREADS
+    cores = min(s.cores, max_threads)
+    previous = numba.get_num_threads()
+
+    def on(threads: int) -> Callable[[], Any]:
+        def call():
+            numba.set_num_threads(threads)
+            task(P)
+        return call
+
+    try:
+        for threads in (1, cores):  # warm-up: compiled code loaded, thread pool started
+            numba.set_num_threads(threads)
+            task(P[: max(2, 2 * threads)])
+        times = _interleaved({"one": on(1), "all": on(cores)}, s.repeats)
+    finally:
+        numba.set_num_threads(previous)
+    metrics = task.evaluate(P)
+    stable = sum(m["stable"] for m in metrics)
+    steps = sum(m["t_end"] for m in metrics) / scenario.sim.dt
+    one = len(P) / _median(times["one"])
+    all_ = len(P) / _median(times["all"])
+
+    # the scipy reference, on stable parameter sets (it has no safety supervisor)
+    ref = ReferenceModel(scenario, task.weights)
+    chosen = [np.asarray(exo_env.SEED_OPTIMUM, dtype=float)]
+    chosen += [p for p, m in zip(P, metrics) if m["stable"]][: s.ref_episodes - 1]
+    ref_times, rel_err = [], []
+    for p in chosen:
+        start = time.perf_counter()
+        J_ref = ref.cost(p)
+        ref_times.append(time.perf_counter() - start)
+        rel_err.append(abs(task(p) - J_ref) / abs(J_ref))
+    ref_rate = 1.0 / _median(ref_times)
+    ratio = one / ref_rate
+    batch_note = (f"batch of {len(P)} seeded uniform in the box ({stable} stable, mean "
+                  f"{steps / len(P):.0f} of {scenario.n_steps} RK4 steps of "
+                  f"{scenario.sim.dt * 1e3:g} ms), one call, median of {s.repeats}")
+    b.add(Row("exo_1core_vs_reference", "exo episodes/s, 1 core, vs scipy reference", one,
+              "episodes/s", ref_rate, f"scipy solve_ivp RK45 rtol 1e-8, {len(chosen)} episodes",
+              ratio, ">= 200x", _judge(ratio >= 200), _spread([len(P) / t for t in times["one"]]),
+              f"{batch_note}; reference agrees within {max(rel_err):.1e} (relative J)"))
+    b.add(Row("exo_1core_absolute", f"exo episodes/s, 1 core, horizon {scenario.horizon:g} s",
+              one, "episodes/s", None, "-", None, ">= 500 episodes/s", _judge(one >= 500),
+              _spread([len(P) / t for t in times["one"]]),
+              f"{batch_note}; {one * steps / len(P) / 1e6:.2f} M steps/s, "
+              f"{1e9 / (one * steps / len(P)):.0f} ns per step"))
+    target = 0.8 * s.cores
+    speedup = all_ / one
+    b.add(Row("exo_allcores", f"exo episodes/s, {cores} threads (batch in one call), vs 1 core",
+              all_, "episodes/s", one, "1 core (same batch, interleaved)", speedup,
+              f">= {target:g}x (0.8 x {s.cores} cores)", _judge(speedup >= target),
+              _spread([len(P) / t for t in times["all"]]),
+              f"numba threading layer {numba.threading_layer()}; {batch_note}"))
+
+
+def _run_env_steps(env, actions) -> None:
+    env.reset(seed=SEED)
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(a)
+        if terminated or truncated:
+            env.reset()
+
+
+def bench_env(b: Bench) -> None:
+    import gymnasium as gym
+
+    import exo_env  # noqa: F401  (registers the environments)
+
+    n = b.settings.env_steps
+    envs = {"ours": gym.make("exo_env:ExoAdmittance-v0"), "pendulum": gym.make("Pendulum-v1")}
+    actions = {}
+    for name, env in envs.items():
+        env.action_space.seed(SEED)
+        actions[name] = [env.action_space.sample() for _ in range(n)]
+        _run_env_steps(env, actions[name][: min(200, n)])  # warm-up
+    times = _interleaved({name: (lambda e=env, a=actions[name]: _run_env_steps(e, a))
+                          for name, env in envs.items()}, b.settings.repeats)
+    for env in envs.values():
+        env.close()
+    ours, pend = n / _median(times["ours"]), n / _median(times["pendulum"])
+    ratio = ours / pend
+    b.add(Row("env_single", "ExoAdmittance-v0 steps/s, single env, vs Pendulum-v1", ours,
+              "steps/s", pend, "Gymnasium Pendulum-v1 (gym.make, default wrappers)", ratio,
+              ">= 0.5x", _judge(ratio >= 0.5), _spread([n / t for t in times["ours"]]),
+              f"{n} steps each incl. resets, seeded random actions drawn beforehand, "
+              f"median of {b.settings.repeats}, interleaved"))
+
+
+def _run_vec_steps(envs, actions) -> None:
+    envs.reset(seed=SEED)
+    for a in actions:
+        envs.step(a)
+
+
+def bench_vector(b: Bench) -> None:
+    import gymnasium as gym
+    import numba
+
+    import exo_env  # noqa: F401  (registers the environments)
+
+    s = b.settings
+    envs = {
+        "native": gym.make_vec("ExoAdmittance-v0", num_envs=s.vec_envs,
+                               vectorization_mode="vector_entry_point"),
+        "sync": gym.make_vec("ExoAdmittance-v0", num_envs=s.vec_envs, vectorization_mode="sync"),
+    }
+    actions = {}
+    for name, env in envs.items():
+        env.action_space.seed(SEED)
+        actions[name] = [env.action_space.sample() for _ in range(s.vec_steps)]
+        _run_vec_steps(env, actions[name][:10])  # warm-up
+    times = _interleaved({name: (lambda e=env, a=actions[name]: _run_vec_steps(e, a))
+                          for name, env in envs.items()}, s.repeats)
+    for env in envs.values():
+        env.close()
+    n = s.vec_steps * s.vec_envs
+    native, sync = n / _median(times["native"]), n / _median(times["sync"])
+    ratio = native / sync
+    b.add(Row("vector_native", f"native vector env, {s.vec_envs} envs, env-steps/s, vs sync",
+              native, "env-steps/s", sync, f"SyncVectorEnv of {s.vec_envs} ExoAdmittance-v0",
+              ratio, ">= 20x", _judge(ratio >= 20), _spread([n / t for t in times["native"]]),
+              f"{s.vec_steps} vector steps (autoreset) each, seeded random actions, numba "
+              f"threads {numba.get_num_threads()}, median of {s.repeats}, interleaved"))
+
+
+class _Counted:
+    def __init__(self, fn):
+        self.fn, self.calls = fn, 0
+
+    def __call__(self, x):
+        self.calls += 1
+        return self.fn(x)
+
+
+def _sphere_point(x):
+    return float(x @ x)
+
+
+def bench_mealpy(b: Bench) -> None:
+    import metaheuristics as mh
+
+    try:
+        import mealpy
+        from mealpy import FloatVar
+    except ImportError:
+        b.add(Row("mealpy", "metaheuristics vs mealpy 3", None, "s", result="ERROR",
+                  note="mealpy is not installed: pip install -e '.[bench]'"))
+        return
+    for name in ("mealpy", "mealpy.optimizer", "mealpy.utils.problem"):
+        logging.getLogger(name).setLevel(logging.ERROR)
+
+    s = b.settings
+    f1 = mh.benchmarks.get("F1", dim=F1_DIM)
+    bounds = f1.bounds
+
+    def ours(method, vectorized=True):
+        counted = _Counted(f1 if vectorized else _sphere_point)
+        res = mh.minimize(counted, bounds, method, max_evals=F1_BUDGET, pop_size=POP, seed=SEED,
+                          vectorized=vectorized)
+        return res, counted
+
+    for method, mealpy_name in MEALPY_METHODS.items():
+        cls = mh.ALGORITHMS[method]
+        per_epoch = cls.phases_per_iteration * POP
+        epochs = (F1_BUDGET - POP) // per_epoch  # ZOA: 300, the others 600 -> 18 030
+        model_cls = getattr(mealpy, mealpy_name)
+        theirs_calls = []
+
+        def theirs(model_cls=model_cls, epochs=epochs, calls=theirs_calls):
+            counted = _Counted(_sphere_point)
+            problem = {"obj_func": counted, "minmax": "min", "log_to": None,
+                       "bounds": FloatVar(lb=bounds[:, 0].tolist(), ub=bounds[:, 1].tolist())}
+            model = model_cls(epoch=epochs, pop_size=POP)
+            with contextlib.redirect_stdout(io.StringIO()):
+                model.solve(problem, seed=SEED)
+            calls.append((counted.calls, model.nfe_counter))
+            return model
+
+        ours_res = {}
+
+        def ours_vec(store=ours_res, method=method):
+            store["res"], store["counted"] = ours(method)
+
+        times = _interleaved({"ours": ours_vec}, max(3, s.repeats))
+        times.update(_interleaved({"mealpy": theirs}, s.mealpy_repeats))
+        t_scalar = _median(_interleaved({"s": lambda m=method: ours(m, vectorized=False)}, 1)["s"])
+        t_ours, t_theirs = _median(times["ours"]), _median(times["mealpy"])
+        ratio = t_theirs / t_ours
+        res = ours_res["res"]
+        calls, nfe = theirs_calls[-1]
+        b.add(Row(f"mealpy_{method}", f"{method} wall time, F1 {F1_DIM}-D, {F1_BUDGET} evals, "
+                  f"vs mealpy {mealpy_name}", t_ours, "s", t_theirs,
+                  f"mealpy {_version('mealpy')} {mealpy_name}, epoch={epochs}, pop={POP}",
+                  ratio, ">= 10x faster", _judge(ratio >= 10), _spread(times["ours"]),
+                  f"evaluations used: ours {res.nfev} (vectorized F1), mealpy {calls} objective "
+                  f"calls (its nfe_counter {nfe}; 1 extra is its problem check); ours with a "
+                  f"per-point objective {_fmt(t_scalar)} s ({_fmt(t_theirs / t_scalar)}x); "
+                  f"best f ours {res.fun:.3g}; mealpy median of {s.mealpy_repeats}"))
+
+
+def bench_study(b: Bench) -> None:
+    s = b.settings
+    extra = [*s.study_args, "--seed", str(SEED), "--no-progress"]
+    reduced = " ".join(s.study_args)
+    with tempfile.TemporaryDirectory(prefix="harness-bench-") as tmp:
+        timings: dict[str, float] = {}
+        reported: dict[str, str] = {}
+        for executor in ("serial", "process"):
+            cmd = [sys.executable, "-m", "harness", "run", "paper-table2", *extra,
+                   "--executor", executor, "--out", str(Path(tmp) / executor)]
+            if executor == "process":
+                cmd += ["--workers", str(s.cores)]
+            start = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            timings[executor] = time.perf_counter() - start
+            if proc.returncode != 0:
+                raise RuntimeError(f"{' '.join(cmd[1:])} exited {proc.returncode}: "
+                                   f"{(proc.stderr or proc.stdout).strip()[-400:]}")
+            match = re.search(r"in ([0-9.]+) s", proc.stdout)
+            reported[executor] = match.group(1) if match else "?"
+        report_note = ""
+        if not s.quick:  # the report is rebuilt serially by both: the Amdahl part
+            start = time.perf_counter()
+            proc = subprocess.run([sys.executable, "-m", "harness", "report",
+                                   str(Path(tmp) / "serial")], capture_output=True, text=True)
+            if proc.returncode == 0:
+                report_note = (f"; `harness report` alone takes {_fmt(time.perf_counter() - start)}"
+                               " s of each (serial in both)")
+    speedup = timings["serial"] / timings["process"]
+    target = 0.8 * s.cores
+    b.add(Row("study_process", f"paper-table2 ({reduced}) wall time, process x{s.cores} vs serial",
+              timings["process"], "s", timings["serial"], "--executor serial", speedup,
+              f">= {target:g}x (0.8 x {s.cores} cores)", _judge(speedup >= target), "1",
+              f"reduced study: paper-table2 {reduced}; whole `python -m harness run` commands "
+              f"(runner's own time: serial {reported['serial']} s, process "
+              f"{reported['process']} s){report_note}"))
+
+
+_FRESH = """\
+import time
+t0 = time.perf_counter()
+import exo_env
+t1 = time.perf_counter()
+exo_env.AdmittanceTask()([2, 12, 52])
+t2 = time.perf_counter()
+print(t1 - t0, t2 - t1)
+"""
+
+
+def bench_fresh(b: Bench) -> None:
+    def once() -> tuple[float, float, float]:
+        start = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-c", _FRESH], capture_output=True, text=True)
+        total = time.perf_counter() - start
+        if proc.returncode != 0:
+            raise RuntimeError(f"fresh process failed: {proc.stderr.strip()[-400:]}")
+        imp, first = (float(v) for v in proc.stdout.split()[-2:])
+        return imp, first, total
+
+    once()  # warm-up: fills the numba cache if it is cold, and the OS file cache
+    runs = [once() for _ in range(b.settings.fresh_repeats)]
+    imp = _median([r[0] for r in runs])
+    first = _median([r[1] for r in runs])
+    both = _median([r[0] + r[1] for r in runs])
+    total = _median([r[2] for r in runs])
+    n = len(runs)
+    b.add(Row("fresh_first_eval", "first evaluation, fresh process, warm numba cache", both, "s",
+              None, "-", None, "<= 2 s", _judge(both <= 2.0), _spread([r[0] + r[1] for r in runs]),
+              f"import exo_env {_fmt(imp)} s + AdmittanceTask()([2, 12, 52]) {_fmt(first)} s "
+              f"(median of {n}, after a warm-up process)"))
+    b.add(Row("fresh_process_total", "fresh process total wall time (python -c ...)", total, "s",
+              None, "-", None, "<= 2 s", _judge(total <= 2.0), _spread([r[2] for r in runs]),
+              "interpreter start, import, construction, first J and exit"))
+
+
+FIGURES: dict[str, Callable[[Bench], None]] = {
+    "exo": bench_exo, "env": bench_env, "vector": bench_vector, "mealpy": bench_mealpy,
+    "study": bench_study, "fresh": bench_fresh,
+}
+
+
+# ------------------------------------------------------------------------------------- output
+
+
+def table(rows: Sequence[Row]) -> str:
+    header = ("figure", "value", "baseline", "ratio", "target", "result")
+    lines = [(r.figure, f"{_fmt(r.value)} {r.unit}",
+              f"{_fmt(r.baseline)} {r.unit if r.baseline is not None else ''}".strip(),
+              f"{_fmt(r.ratio)}x" if r.ratio is not None else "-", r.target, r.result)
+             for r in rows]
+    widths = [max(len(h), *(len(line[i]) for line in lines)) if lines else len(h)
+              for i, h in enumerate(header)]
+    fmt = " | ".join(f"{{:<{w}}}" for w in widths)
+    out = [fmt.format(*header), "-+-".join("-" * w for w in widths)]
+    out += [fmt.format(*line) for line in lines]
+    return "\n".join(out)
+
+
+def _num(x: float | None) -> str:
+    return "" if x is None or (isinstance(x, float) and math.isnan(x)) else f"{x:.6g}"
+
+
+def write_csv(path: Path, rows: Sequence[Row], info: dict[str, str]) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    buffer = io.StringIO()
+    buffer.write("# python -m harness bench: each figure a ratio against a baseline measured in "
+                 "the same run\n")
+    for key, value in info.items():
+        buffer.write(f"# {key}: {value}\n")
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(COLUMNS)
+    for r in rows:
+        writer.writerow([r.id, r.figure, _num(r.value), r.unit, _num(r.baseline), r.baseline_what,
+                         _num(r.ratio), r.target, r.result, r.repeats,
+                         r.note.replace("#", "no.")])
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(buffer.getvalue())
+    tmp.replace(path)
+
+
+def read_csv(path: str | Path) -> list[dict[str, str]]:
+    """The rows of a bench CSV (the ``#`` lines skipped)."""
+    lines = [line for line in Path(path).read_text().splitlines() if not line.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+# --------------------------------------------------------------------------------------- main
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="python -m harness bench",
+        description="Performance figures, each a ratio against a baseline measured in the same "
+                    "run; prints the table and writes it with the machine's description.")
+    parser.add_argument("--quick", action="store_true",
+                        help="about 30 s: smaller batches, fewer repeats, a tiny study (a smoke "
+                             "test, not the measurement)")
+    parser.add_argument("--out", default=str(DEFAULT_OUT), metavar="CSV",
+                        help=f"where to write the table (default {DEFAULT_OUT})")
+    parser.add_argument("--only", nargs="+", metavar="GROUP",
+                        help=f"only these figure groups: {', '.join(GROUPS)} (space- or "
+                             "comma-separated)")
+    parser.add_argument("--repeats", type=int, metavar="N",
+                        help="repeats of the cheap measurements (default 5; --quick 3)")
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    try:
+        args = parser.parse_args(list(sys.argv[1:] if argv is None else argv))
+    except SystemExit as exc:
+        return int(exc.code or 0)
+    groups = list(GROUPS)
+    if args.only:
+        groups = [g for value in args.only for g in value.split(",") if g]
+        unknown = sorted(set(groups) - set(GROUPS))
+        if unknown:
+            print(f"error: --only: unknown group(s) {', '.join(unknown)}; valid choices: "
+                  f"{', '.join(GROUPS)}", file=sys.stderr)
+            return 2
+    if args.repeats is not None and args.repeats < 1:
+        print(f"error: --repeats must be at least 1, got {args.repeats}", file=sys.stderr)
+        return 2
+
+    started = time.perf_counter()
+    settings = Settings.make(args.quick, args.repeats)
+    bench = Bench(settings)
+    info = machine(settings)
+    print(f"harness bench ({info['mode']}) on {info['cpu']}, {settings.cores} cores",
+          file=sys.stderr, flush=True)
+    bench_machine(bench)
+    for group in groups:
+        try:
+            FIGURES[group](bench)
+        except Exception as exc:  # the table says what could not be measured, and why
+            bench.add(Row(group, f"{group}: could not be measured", None, "", result="ERROR",
+                          note=f"{type(exc).__name__}: {exc}"))
+            traceback.print_exc(file=sys.stderr)
+    info["load average (1, 5, 15 min) at end"] = _loadavg()
+    info["bench wall time"] = f"{time.perf_counter() - started:.1f} s"
+    out = Path(args.out)
+    write_csv(out, bench.rows, info)
+    print(table(bench.rows))
+    print(f"\n{info['mode']} bench: {info['bench wall time']} on {info['cpu']} "
+          f"({settings.cores} cores, load {info['load average (1, 5, 15 min) at end']}); "
+          f"written to {out}")
+    bad = [r for r in bench.rows if r.result in ("FAIL", "ERROR")]
+    return 1 if bad else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,401 @@
+"""The Gymnasium environments: API checks, returns equal to the task's J, determinism, the
+native vector environment against SyncVectorEnv, rendering."""
+
+import os
+import subprocess
+import sys
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+import exo_env
+from exo_env import SEED_OPTIMUM, AdmittanceTask
+from exo_env.envs import (
+    OBSERVATION_NAMES,
+    ExoAdmittanceEnv,
+    ExoAdmittanceTuningEnv,
+    ExoAdmittanceVectorEnv,
+    action_to_params,
+    params_to_action,
+)
+
+# pygame is imported at the first render: windows go to SDL's dummy driver
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
+os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
+
+UNSTABLE = np.array([0.1, 12.0, 52.0])  # fails after 0.27 s on "nominal"
+
+
+def run_episode(env, action, seed=0, options=None):
+    """Hold one action for a whole episode; returns (return, steps, last step's result)."""
+    env.reset(seed=seed, options=options)
+    total, steps = 0.0, 0
+    while True:
+        obs, reward, terminated, truncated, info = env.step(action)
+        total += reward
+        steps += 1
+        if terminated or truncated:
+            return total, steps, (obs, reward, terminated, truncated, info)
+
+
+# --- the action mapping -----------------------------------------------------------------------
+def test_action_mapping_is_log_uniform_and_invertible():
+    bounds = exo_env.SEED_BOUNDS
+    np.testing.assert_allclose(action_to_params([-1, -1, -1], bounds), bounds[:, 0])
+    np.testing.assert_allclose(action_to_params([1, 1, 1], bounds), bounds[:, 1])
+    np.testing.assert_allclose(action_to_params([0, 0, 0], bounds), np.sqrt(bounds.prod(axis=1)))
+    rng = np.random.default_rng(0)
+    a = rng.uniform(-1, 1, (50, 3))
+    np.testing.assert_allclose(params_to_action(action_to_params(a, bounds), bounds), a,
+                               atol=1e-12)
+    # clipped outside [-1, 1]; non-finite rejected
+    np.testing.assert_allclose(action_to_params([5, -5, 1], bounds), [50.0, 1.0, 150.0])
+    with pytest.raises(ValueError, match="finite"):
+        action_to_params([np.nan, 0, 0], bounds)
+
+
+# --- registration and API checks --------------------------------------------------------------
+def test_make_in_a_fresh_interpreter():
+    code = (
+        "import gymnasium as gym\n"
+        "env = gym.make('exo_env:ExoAdmittance-v0')\n"
+        "obs, info = env.reset(seed=0)\n"
+        "env.step(env.action_space.sample())\n"
+        "env = gym.make('exo_env:ExoAdmittanceTuning-v0')\n"
+        "env.reset(seed=0)\n"
+        "print(env.step(env.action_space.sample())[2])\n"
+    )
+    out = subprocess.run([sys.executable, "-W", "error", "-c", code], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "True"
+
+
+@pytest.mark.parametrize("env_id", ["ExoAdmittance-v0", "ExoAdmittanceTuning-v0"])
+@pytest.mark.parametrize("kwargs", [{}, {"per_joint": True, "render_mode": "rgb_array"},
+                                    {"scenario": "sample"}])
+def test_gymnasium_and_sb3_checkers_pass_without_warnings(env_id, kwargs):
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(env_id, **kwargs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped)  # also renders every declared mode, "human" included
+        sb3_check_env(env.unwrapped)
+    env.close()
+
+
+def test_spaces_and_python_types():
+    env = ExoAdmittanceEnv(per_joint=True)
+    assert env.action_space == gym.spaces.Box(-1, 1, (6,), np.float32)
+    assert env.observation_space.shape == (len(OBSERVATION_NAMES) + 6,)
+    assert env.names == ("M_d_hip", "B_d_hip", "K_d_hip", "M_d_knee", "B_d_knee", "K_d_knee")
+    obs, info = env.reset(seed=1)
+    assert obs.dtype == np.float32 and env.observation_space.contains(obs)
+    assert info["scenario"] == "nominal" and info["stable"] is True
+    obs, reward, terminated, truncated, info = env.step(env.action_space.sample())
+    assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
+    assert info["params"].shape == (6,) and info["stable"] is True
+
+
+# --- rewards ------------------------------------------------------------------------------------
+@pytest.mark.parametrize("scenario", ["nominal", "weak", "fast-cadence"])
+def test_constant_parameter_return_is_minus_J(scenario):
+    env = ExoAdmittanceEnv(scenario)
+    J = AdmittanceTask(scenario)(SEED_OPTIMUM)
+    total, steps, (_, _, terminated, truncated, info) = run_episode(
+        env, params_to_action(SEED_OPTIMUM, env.bounds))
+    assert total == pytest.approx(-J, rel=1e-9)
+    assert truncated and not terminated
+    assert steps == env.current_scenario.n_steps // 10
+    assert info["J"] == pytest.approx(J, rel=1e-12)
+    np.testing.assert_allclose(info["params"], SEED_OPTIMUM, rtol=1e-12)
+
+
+def test_per_joint_return_is_minus_J():
+    p = np.array([2.0, 12.0, 52.0, 3.0, 8.0, 40.0])
+    env = ExoAdmittanceEnv(per_joint=True)
+    total, _, _ = run_episode(env, params_to_action(p, env.bounds))
+    assert total == pytest.approx(-AdmittanceTask(per_joint=True)(p), rel=1e-9)
+
+
+def test_instability_terminates_with_the_penalty():
+    env = ExoAdmittanceEnv()
+    task = AdmittanceTask()
+    J = task(UNSTABLE)
+    total, steps, (obs, reward, terminated, truncated, info) = run_episode(
+        env, params_to_action(UNSTABLE, env.bounds))
+    assert terminated and not truncated
+    assert info["stable"] is False and info["t_end"] < 0.5
+    assert steps == int(np.ceil(info["t_end"] / 0.01 - 1e-9))
+    assert total == pytest.approx(-J, rel=1e-9)
+    assert -reward > 0.9 * J  # the penalty arrives in the last step's reward
+    assert env.observation_space.contains(obs)
+
+
+def test_float32_actions_give_the_same_episode_up_to_rounding():
+    env = ExoAdmittanceEnv()
+    a = params_to_action(SEED_OPTIMUM, env.bounds)
+    total64, _, _ = run_episode(env, a)
+    total32, _, _ = run_episode(env, a.astype(np.float32))
+    assert total32 == pytest.approx(total64, rel=1e-5)
+
+
+# --- observation ------------------------------------------------------------------------------
+def test_observation_matches_the_rollout():
+    env = ExoAdmittanceEnv()
+    run = AdmittanceTask().rollout(SEED_OPTIMUM)
+    a = params_to_action(SEED_OPTIMUM, env.bounds)
+    obs, _ = env.reset(seed=0)
+    stride = env.current_scenario.gait.stride_time
+    for j in range(60):
+        k = 10 * j  # the observation after j control steps is the state at step k
+        np.testing.assert_allclose(obs[0:2], run.q_e[k], rtol=1e-6, atol=1e-6)
+        np.testing.assert_allclose(obs[4:6], run.q_r[k], rtol=1e-6, atol=1e-6)
+        phase = 2 * np.pi * run.t[k] / stride
+        np.testing.assert_allclose(obs[8:10], [np.sin(phase), np.cos(phase)], atol=1e-6)
+        if j > 0:
+            np.testing.assert_allclose(obs[10:], a, rtol=1e-6)
+        obs, *_ = env.step(a)
+
+
+# --- reset, seeding, determinism ----------------------------------------------------------------
+def test_same_seed_same_actions_same_trajectory():
+    def trajectory(seed):
+        env = ExoAdmittanceEnv("sample", per_joint=True)
+        obs, info = env.reset(seed=seed)
+        rng = np.random.default_rng(123)
+        out = [obs]
+        for _ in range(80):
+            obs, reward, terminated, truncated, _ = env.step(rng.uniform(-0.3, 0.3, 6))
+            out.append(np.append(obs, [reward, terminated, truncated]))
+            if terminated or truncated:
+                break
+        return env.current_scenario, np.concatenate(out)
+
+    s1, t1 = trajectory(7)
+    s2, t2 = trajectory(7)
+    s3, t3 = trajectory(8)
+    assert s1 == s2 and s1 != s3
+    np.testing.assert_array_equal(t1, t2)
+    assert t1.shape != t3.shape or not np.array_equal(t1, t3)
+
+
+def test_reset_options_choose_the_scenario_for_one_episode():
+    env = ExoAdmittanceEnv()
+    _, info = env.reset(options={"scenario": "weak"})
+    assert info["scenario"] == "weak"
+    env.reset()
+    assert env.current_scenario.name == "nominal"
+    custom = exo_env.get_scenario("nominal").replace(name="slow", gait__stride_time=1.8)
+    env.reset(options={"scenario": custom})
+    assert env.current_scenario is custom
+    env.reset(seed=3, options={"scenario": "sample"})
+    first = env.current_scenario
+    env.reset(seed=3, options={"scenario": "sample"})
+    assert env.current_scenario == first
+    assert first == exo_env.sample_scenario(gym.utils.seeding.np_random(3)[0])
+    with pytest.raises(ValueError, match="unknown scenario"):
+        env.reset(options={"scenario": "no-such-patient"})
+
+
+def test_bad_arguments_and_actions():
+    with pytest.raises(ValueError, match="unknown scenario"):
+        ExoAdmittanceEnv("no-such-patient")
+    with pytest.raises(ValueError, match="control_dt"):
+        ExoAdmittanceEnv(control_dt=0.0105).reset()
+    with pytest.raises(ValueError, match="render_mode"):
+        ExoAdmittanceEnv(render_mode="ascii")
+    with pytest.raises(TypeError, match="Weights"):
+        ExoAdmittanceEnv(weights={"rho_error": 1.0})
+    env = ExoAdmittanceEnv()
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="finite"):
+        env.step(np.array([np.nan, 0, 0], np.float32))
+    with pytest.raises(ValueError):
+        env.step(np.zeros(4))
+    # out of range: clipped onto the box
+    *_, info = env.step(np.array([7.0, -7.0, 0.0]))
+    np.testing.assert_allclose(info["params"][:2], [50.0, 1.0])
+
+
+def test_control_dt_sets_the_step_length():
+    env = ExoAdmittanceEnv(control_dt=0.02)
+    total, steps, _ = run_episode(env, params_to_action(SEED_OPTIMUM, env.bounds))
+    assert steps == 140
+    assert total == pytest.approx(-AdmittanceTask()(SEED_OPTIMUM), rel=1e-9)
+
+
+# --- the tuning environment -------------------------------------------------------------------
+def test_tuning_env_reward_is_minus_J():
+    env = gym.make("ExoAdmittanceTuning-v0", scenario="weak")
+    obs, _ = env.reset(seed=0)
+    task = AdmittanceTask("weak")
+    for p in (SEED_OPTIMUM, UNSTABLE):
+        obs2, reward, terminated, truncated, info = env.step(
+            params_to_action(p, env.unwrapped.bounds))
+        assert reward == pytest.approx(-task(p), rel=1e-12)
+        assert terminated is True and truncated is False
+        assert info["J"] == -reward and info["stable"] == (p is SEED_OPTIMUM)
+        np.testing.assert_array_equal(obs, obs2)
+    leg = exo_env.get_scenario("weak").leg
+    np.testing.assert_allclose(obs, [leg.body_mass, leg.height, 1.4], rtol=1e-6)
+
+
+def test_tuning_env_sampled_context():
+    env = ExoAdmittanceTuningEnv("sample")
+    obs1, _ = env.reset(seed=5)
+    obs2, _ = env.reset(seed=5)
+    obs3, _ = env.reset(seed=6)
+    np.testing.assert_array_equal(obs1, obs2)
+    assert not np.array_equal(obs1, obs3)
+    s = env._ep.scenario[0]
+    _, reward, *_ = env.step(params_to_action(SEED_OPTIMUM, env.bounds))
+    assert reward == pytest.approx(-AdmittanceTask(s)(SEED_OPTIMUM), rel=1e-12)
+
+
+# --- the native vector environment --------------------------------------------------------------
+def assert_same_step(native, sync):
+    obs_n, rew_n, term_n, trunc_n, info_n = native
+    obs_s, rew_s, term_s, trunc_s, info_s = sync
+    np.testing.assert_allclose(obs_n, obs_s, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(rew_n, rew_s, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(term_n, term_s)
+    np.testing.assert_array_equal(trunc_n, trunc_s)
+    assert sorted(info_n) == sorted(info_s)
+    for key, value in info_s.items():
+        if value.dtype == object:
+            assert list(info_n[key]) == list(value), key
+        else:
+            np.testing.assert_allclose(info_n[key], value, rtol=1e-9, err_msg=key)
+
+
+def test_vector_env_matches_sync_over_an_episode_and_autoreset():
+    n = 64
+    native = gym.make_vec("ExoAdmittance-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    sync = gym.make_vec("ExoAdmittance-v0", num_envs=n, vectorization_mode="sync")
+    assert isinstance(native, ExoAdmittanceVectorEnv)
+    assert native.single_observation_space == sync.single_observation_space
+    assert native.single_action_space == sync.single_action_space
+    assert native.observation_space == sync.observation_space
+    assert native.action_space == sync.action_space
+    obs_n, info_n = native.reset(seed=42)
+    obs_s, info_s = sync.reset(seed=42)
+    np.testing.assert_array_equal(obs_n, obs_s)
+    rng = np.random.default_rng(0)
+    good = params_to_action(SEED_OPTIMUM, native.bounds)
+    terminated = truncated = autoreset = 0
+    for _ in range(300):
+        # half the envs explore wildly (many fail early), half stay near a stable optimum
+        actions = np.vstack([rng.uniform(-1, 1, (n // 2, 3)),
+                             good + rng.normal(0, 0.05, (n // 2, 3))]).astype(np.float32)
+        out_n, out_s = native.step(actions), sync.step(actions)
+        assert_same_step(out_n, out_s)
+        autoreset += int(out_s[4].get("_scenario", np.zeros(1, bool)).sum())
+        terminated += int(out_s[2].sum())
+        truncated += int(out_s[3].sum())
+    assert terminated > 0 and truncated > 0 and autoreset > 0
+    native.close()
+    sync.close()
+
+
+def test_vector_env_matches_sync_with_sampled_patients_and_seed_lists():
+    n, kwargs = 4, {"scenario": "sample", "per_joint": True}
+    native = gym.make_vec("ExoAdmittance-v0", num_envs=n,
+                          vectorization_mode="vector_entry_point", **kwargs)
+    sync = gym.make_vec("ExoAdmittance-v0", num_envs=n, vectorization_mode="sync", **kwargs)
+    seeds = [3, None, 11, 12]
+    obs_n, _ = native.reset(seed=seeds)
+    obs_s, _ = sync.reset(seed=seeds)
+    np.testing.assert_array_equal(obs_n[[0, 2, 3]], obs_s[[0, 2, 3]])
+    native.reset(seed=9)
+    sync.reset(seed=9)
+    good = params_to_action(np.tile(SEED_OPTIMUM, 2), native.bounds)
+    rng = np.random.default_rng(1)
+    ends = 0
+    for _ in range(700):  # sampled strides differ: episodes of 220-400 steps, 2+ each
+        actions = (good + rng.normal(0, 0.05, (n, 6))).astype(np.float32)
+        out_n, out_s = native.step(actions), sync.step(actions)
+        assert_same_step(out_n, out_s)
+        ends += int((out_s[2] | out_s[3]).sum())
+    assert ends >= n
+    # reset_mask resets only the chosen episodes
+    mask = np.array([True, False, False, True])
+    obs_n, _ = native.reset(options={"reset_mask": mask, "scenario": "weak"})
+    obs_s, _ = sync.reset(options={"reset_mask": mask, "scenario": "weak"})
+    np.testing.assert_allclose(obs_n, obs_s, rtol=1e-6, atol=1e-7)
+    assert [s.name for s in native._ep.scenario] == ["weak", "sampled", "sampled", "weak"]
+
+
+def test_vector_env_shares_packed_scenarios():
+    env = ExoAdmittanceVectorEnv(16)
+    env.reset(seed=0)
+    assert env._ep.tables.shape[0] == 1  # one reference table for 16 nominal episodes
+    env.reset(options={"scenario": "sample"})
+    assert env._ep.tables.shape[0] <= 16
+    env.reset()
+    assert env._ep.tables.shape[0] <= 16
+
+
+def test_vector_env_rejects_non_finite_actions_naming_the_env():
+    env = ExoAdmittanceVectorEnv(3)
+    env.reset(seed=0)
+    actions = np.zeros((3, 3), np.float32)
+    actions[1, 2] = np.inf
+    with pytest.raises(ValueError, match=r"env 1"):
+        env.step(actions)
+
+
+# --- rendering --------------------------------------------------------------------------------
+def test_rgb_array_frames_change_as_the_leg_swings():
+    env = ExoAdmittanceEnv("phase-leading", render_mode="rgb_array")
+    env.reset(seed=0)
+    first = env.render()
+    assert first.shape == (480, 480, 3) and first.dtype == np.uint8
+    a = params_to_action(SEED_OPTIMUM, env.bounds)
+    for _ in range(30):
+        env.step(a)
+    later = env.render()
+    assert later.shape == first.shape and later.dtype == np.uint8
+    assert np.abs(later.astype(int) - first).sum(axis=-1).astype(bool).mean() > 0.01
+    # a failed run is drawn too (tinted background)
+    run_episode(env, params_to_action(UNSTABLE, env.bounds))
+    assert not np.array_equal(env.render()[5, 240], first[5, 240])
+    env.close()
+
+
+def test_human_mode_and_vector_render():
+    env = ExoAdmittanceEnv(render_mode="human")
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    assert env.render() is None
+    env.close()
+    env.close()
+    vec = ExoAdmittanceVectorEnv(2, render_mode="rgb_array")
+    vec.reset(seed=0)
+    frames = vec.render()
+    assert len(frames) == 2 and all(f.shape == (480, 480, 3) for f in frames)
+    vec.close()
+    tuning = ExoAdmittanceTuningEnv(render_mode="rgb_array")
+    tuning.reset(seed=0)
+    start = tuning.render()
+    tuning.step(np.zeros(3, np.float32))
+    assert tuning.render().shape == start.shape
+
+
+def test_rendering_without_pygame_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pygame", None)  # makes `import pygame` fail
+    env = ExoAdmittanceEnv(render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(gym.error.DependencyNotInstalled, match="pip install pygame-ce"):
+        env.render()
+
+
+def test_step_before_reset_is_refused():
+    with pytest.raises(gym.error.ResetNeeded):
+        ExoAdmittanceEnv().step(np.zeros(3))
+    with pytest.raises(gym.error.ResetNeeded):
+        ExoAdmittanceVectorEnv(2).step(np.zeros((2, 3)))
