@@ -1,15 +1,19 @@
-"""Passive against active training, and a slice of the fitness landscape — the README's figures.
+"""Passive against active training, and slices of the fitness landscape — the README's figures.
 
-    python -m exo_env.demo [--scenario nominal] [--params 2 12 52] [--out results/exo]
+    python -m exo_env.demo [--scenario nominal] [--params 2 12 52] [--budget 3030] [--seed 0]
+                           [--out results/exo]
 
-Prints the interaction-torque ranges and tracking errors of passive training (no admittance)
-and active training at the given parameters (default: the seed's optimum M_d = 2, B_d = 12,
-K_d = 52) beside the seed's Fig. 6 ranges, and writes to ``--out``:
+Tunes the admittance with IZOA at the seed's budget (population 30, 50 iterations = 3 030
+evaluations), then prints the interaction-torque ranges, tracking errors and J of passive
+training (no admittance), active training at ``--params`` (default: the seed's optimum
+M_d = 2, B_d = 12, K_d = 52) and active training at the tuned parameters, beside the seed's
+Fig. 6 ranges. Writes to ``--out``:
 
 * ``passive_vs_active.png`` — hip and knee interaction torque and joint trajectories;
-* ``landscape.png`` — log-spaced 2-D slice of J over (M_d, B_d) at the given K_d, and over
-  (B_d, K_d) at the given M_d; unstable points are marked;
-* ``passive_vs_active.csv`` and ``landscape.csv`` — the numbers behind them, with the version.
+* ``landscape.png`` — log-spaced 2-D slices of J through the tuned optimum, over (M_d, B_d)
+  and over (B_d, K_d); unstable points are grey;
+* ``passive_vs_active.csv`` and ``landscape.csv`` — the numbers behind them, with the version,
+  seed and budget.
 """
 
 from __future__ import annotations
@@ -27,11 +31,13 @@ from . import SCENARIOS, SEED_OPTIMUM, AdmittanceTask, __version__
 SEED_RANGES = {"hip": ((38, 74), (7, 54)), "knee": ((56, 93), (12, 56))}
 
 
-def compare(task: AdmittanceTask, params) -> list[dict]:
+def compare(task: AdmittanceTask, settings: dict) -> list[dict]:
+    """Metrics of each labelled parameter vector (None = passive training)."""
     rows = []
-    for label, run in (("passive", task.rollout(None)), ("active", task.rollout(params))):
-        m = run.metrics
-        row = {"training": label, "J": m["J"], "J_error": m["J_error"],
+    for label, params in settings.items():
+        m = task.rollout(params).metrics
+        row = {"training": label, "params": None if params is None else list(map(float, params)),
+               "J": m["J"], "J_error": m["J_error"],
                "J_torque": m["J_torque"], "stable": m["stable"]}
         for joint in ("hip", "knee"):
             row[f"T_int_{joint}_min"] = m[f"min_T_int_{joint}"]
@@ -60,18 +66,21 @@ def landscape(task: AdmittanceTask, fixed: dict, axes: tuple[str, str], n: int =
     return gi, gj, J, stable
 
 
-def plot(task, params, out: Path, grids):
+def plot(task, settings: dict, out: Path, grids):
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    passive, active = task.rollout(None), task.rollout(params)
+    runs = {label: task.rollout(p) for label, p in settings.items()}
+    colours = dict(zip(runs, ("tab:red", "tab:gray", "tab:blue")))
+    active = runs[list(runs)[-1]]
+    params = settings[list(runs)[-1]]
     fig, axes = plt.subplots(2, 2, figsize=(11, 6.5), sharex=True)
     for j, joint in enumerate(("hip", "knee")):
         ax = axes[0, j]
-        ax.plot(passive.t, passive.T_int[:, j], color="tab:red", label="passive training")
-        ax.plot(active.t, active.T_int[:, j], color="tab:blue", label="active (admittance)")
+        for label, run in runs.items():
+            ax.plot(run.t, run.T_int[:, j], color=colours[label], label=label, lw=1.2)
         ax.set_title(f"{joint}: interaction torque T_int")
         ax.set_ylabel("N·m")
         ax.legend(loc="upper right", fontsize=8)
@@ -82,12 +91,12 @@ def plot(task, params, out: Path, grids):
         ax.plot(active.t, np.degrees(active.q_r[:, j]), color="tab:orange", label="reference q_r")
         ax.plot(active.t, np.degrees(active.q_e[:, j]), color="tab:blue", lw=1,
                 label="exoskeleton q_e")
-        ax.set_title(f"{joint}: joint angles, active training")
+        ax.set_title(f"{joint}: joint angles, {list(runs)[-1]}")
         ax.set_ylabel("deg")
         ax.set_xlabel("time (s)")
         ax.legend(loc="upper right", fontsize=8)
-    p = ", ".join(f"{n}={v:g}" for n, v in zip(task.names, params))
-    fig.suptitle(f"{task.scenarios[0].name}: passive vs active training at {p}")
+    p = ", ".join(f"{n}={v:.3g}" for n, v in zip(task.names, params))
+    fig.suptitle(f"{task.scenarios[0].name}: passive vs active training ({list(runs)[-1]}: {p})")
     fig.tight_layout()
     fig.savefig(out / "passive_vs_active.png", dpi=110)
     plt.close(fig)
@@ -100,6 +109,9 @@ def plot(task, params, out: Path, grids):
         ax.contourf(gi, gj, (~stable).T.astype(float), levels=[0.5, 1.5], colors="lightgray")
         k = np.nanargmin(shown)
         ax.plot(gi[k // len(gj)], gj[k % len(gj)], "r*", ms=12, label="best on the slice")
+        i, j = (list(task.names).index(n) for n in axes_names)
+        ax.plot(params[i], params[j], "wo", mfc="none", ms=10, label="IZOA-tuned")
+        ax.plot(SEED_OPTIMUM[i], SEED_OPTIMUM[j], "w^", mfc="none", ms=9, label="seed's optimum")
         ax.set_xscale("log")
         ax.set_yscale("log")
         ax.set_xlabel(axes_names[0])
@@ -120,33 +132,42 @@ def main(argv=None):
     parser.add_argument("--scenario", default="nominal", choices=sorted(SCENARIOS))
     parser.add_argument("--params", type=float, nargs=3, default=list(SEED_OPTIMUM),
                         metavar=("M_d", "B_d", "K_d"))
+    parser.add_argument("--budget", type=int, default=3030,
+                        help="IZOA evaluations (the seed: 30 + 2·30·50)")
+    parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("results/exo"))
     parser.add_argument("--grid", type=int, default=41, help="landscape points per axis")
     parser.add_argument("--no-plots", action="store_true")
     args = parser.parse_args(argv)
 
+    from metaheuristics import minimize
+
     t0 = time.perf_counter()
     task = AdmittanceTask(args.scenario)
     params = np.asarray(args.params)
-    rows = compare(task, params)
-    print(f"exo_env {__version__} — scenario {args.scenario!r}, active training at "
-          f"M_d={params[0]:g}, B_d={params[1]:g}, K_d={params[2]:g}")
-    print(f"{'':9s}{'hip T_int (N·m)':>22s}{'knee T_int (N·m)':>22s}{'RMS error hip/knee':>22s}"
-          f"{'J':>8s}")
+    tuned = minimize(task, task.bounds, method="izoa", max_evals=args.budget, seed=args.seed,
+                     vectorized=True)
+    settings = {"passive": None, "seed's parameters": params, "IZOA-tuned": tuned.x}
+    rows = compare(task, settings)
+    print(f"exo_env {__version__} — scenario {args.scenario!r}; IZOA, {tuned.nfev} evaluations, "
+          f"seed {args.seed}: M_d={tuned.x[0]:.3g}, B_d={tuned.x[1]:.3g}, K_d={tuned.x[2]:.3g}")
+    print(f"{'':19s}{'hip T_int (N·m)':>20s}{'knee T_int (N·m)':>20s}"
+          f"{'RMS error hip/knee':>22s}{'J':>8s}")
     for r in rows:
-        print(f"{r['training']:9s}"
-              f"{r['T_int_hip_min']:>10.1f} .. {r['T_int_hip_max']:<8.1f}"
-              f"{r['T_int_knee_min']:>10.1f} .. {r['T_int_knee_max']:<8.1f}"
+        print(f"{r['training']:19s}"
+              f"{r['T_int_hip_min']:>9.1f} .. {r['T_int_hip_max']:<7.1f}"
+              f"{r['T_int_knee_min']:>9.1f} .. {r['T_int_knee_max']:<7.1f}"
               f"{r['error_hip_rms_deg']:>12.2f}° /{r['error_knee_rms_deg']:.2f}°"
               f"{r['J']:>9.3f}")
     print("seed (Fig. 6, ranges of |T_int|): hip 38–74 -> 7–54 N·m, knee 56–93 -> 12–56 N·m")
     args.out.mkdir(parents=True, exist_ok=True)
-    meta = {"version": __version__, "scenario": args.scenario, "params": params.tolist()}
+    meta = {"version": __version__, "scenario": args.scenario, "method": "izoa",
+            "budget": args.budget, "seed": args.seed}
     frame = pd.DataFrame(rows)
     frame.insert(0, "meta", json.dumps(meta))
     frame.to_csv(args.out / "passive_vs_active.csv", index=False)
 
-    fixed = dict(zip(task.names, params))
+    fixed = dict(zip(task.names, tuned.x))
     grids = {}
     for axes in (("M_d", "B_d"), ("B_d", "K_d")):
         grids[axes] = landscape(task, fixed, axes, n=args.grid)
@@ -157,14 +178,14 @@ def main(argv=None):
                 records.append({"x_name": axes[0], "x": x, "y_name": axes[1], "y": y,
                                 "J": J[a, b], "stable": bool(stable[a, b])})
         k = np.argmin(np.where(stable, J, np.inf))
-        print(f"landscape {axes[0]}×{axes[1]}: {stable.size} points, "
+        print(f"landscape {axes[0]}×{axes[1]} through the tuned point: {stable.size} points, "
               f"{(~stable).sum()} unstable, best J={J.flat[k]:.3f} at "
               f"{axes[0]}={gi[k // len(gj)]:.3g}, {axes[1]}={gj[k % len(gj)]:.3g}")
     land = pd.DataFrame(records)
     land.insert(0, "meta", json.dumps(meta))
     land.to_csv(args.out / "landscape.csv", index=False)
     if not args.no_plots:
-        plot(task, params, args.out, grids)
+        plot(task, settings, args.out, grids)
     print(f"wrote {args.out}/ in {time.perf_counter() - t0:.1f} s")
 
 

@@ -284,17 +284,16 @@ class _Episodes:
         ref = self.tables[self.slot[i], 2 * k]
         q_ref = ref[D.R_QD:D.R_QD + 2] + x[D.X_DQ:D.X_DQ + 2]
         p = self.params[i]
-        if self.dim == 3:
-            text = f"M_d {p[0]:.2f}  B_d {p[1]:.1f}  K_d {p[2]:.1f}"
-        else:
-            text = (f"hip {p[0]:.2f} / {p[1]:.1f} / {p[2]:.1f}   "
-                    f"knee {p[3]:.2f} / {p[4]:.1f} / {p[5]:.1f}")
+        lines = [f"{self.scenario[i].name}   t = {k * sp[D.DT]:.2f} s"]
+        for j, joint in enumerate(("",) if self.dim == 3 else ("hip ", "knee ")):
+            m, b, kd = p[3 * j:3 * j + 3]
+            lines.append(f"{joint}M_d {m:.2f}  B_d {b:.1f}  K_d {kd:.1f}")
         clean = np.nan_to_num(x, posinf=0.0, neginf=0.0)
         return renderer.draw(
             l1=sp[D.L1], l2=sp[D.L2], cuffs=(sp[D.S_R1], sp[D.S_R2]),
             q_wearer=clean[D.X_QH:D.X_QH + 2], q_exo=clean[D.X_QE:D.X_QE + 2],
             q_ref=np.nan_to_num(q_ref), torque=clean[D.X_TF:D.X_TF + 2],
-            lines=(f"{self.scenario[i].name}   t = {k * sp[D.DT]:.2f} s", text),
+            lines=lines,
             failed=self.status[i] == D.FAILED)
 
 
