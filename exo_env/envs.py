@@ -288,13 +288,15 @@ class _Episodes:
         for j, joint in enumerate(("",) if self.dim == 3 else ("hip ", "knee ")):
             m, b, kd = p[3 * j:3 * j + 3]
             lines.append(f"{joint}M_d {m:.2f}  B_d {b:.1f}  K_d {kd:.1f}")
+        failed = self.status[i] == D.FAILED
+        if failed:
+            lines.append("unstable: stopped by the safety supervisor")
         clean = np.nan_to_num(x, posinf=0.0, neginf=0.0)
         return renderer.draw(
             l1=sp[D.L1], l2=sp[D.L2], cuffs=(sp[D.S_R1], sp[D.S_R2]),
             q_wearer=clean[D.X_QH:D.X_QH + 2], q_exo=clean[D.X_QE:D.X_QE + 2],
             q_ref=np.nan_to_num(q_ref), torque=clean[D.X_TF:D.X_TF + 2],
-            lines=lines,
-            failed=self.status[i] == D.FAILED)
+            lines=lines, failed=failed)
 
 
 def _make_renderer(mode, fps):
@@ -363,14 +365,15 @@ class ExoAdmittanceEnv(gym.Env):
     Angles: the hip's is the thigh's angle from the downward vertical (flexion +), the knee's
     its flexion. T_int is the load the wearer puts on the exoskeleton (the seed's sign); the
     wearer pushes with −T_int. The wearer's own angles are *not* observed. The names are
-    :data:`OBSERVATION_NAMES` followed by ``env.names``.
+    :data:`OBSERVATION_NAMES` followed by ``env.names``. Entries are in physical units, not
+    normalised: for learning, wrap with ``NormalizeObservation`` (or SB3's ``VecNormalize``).
 
     ## Rewards
 
     −(J after − J before) over the control step, J the seed's fitness (eq. 24):
     J = ∫ ρ1 (|e_hip| + |e_knee|) + ρ2 (|T_int,hip| + |T_int,knee|) dt with e = q_d − q_e
-    (defaults ρ1 = 20 per rad·s, ρ2 = 0.2 per N·m·s; :class:`exo_env.Weights`). The rewards of an
-    episode sum to −J, so an episode held at constant parameters returns exactly
+    (ρ1, ρ2 and their defaults: :class:`exo_env.Weights`). The rewards of an episode sum to
+    −J, so an episode held at constant parameters returns exactly
     −``AdmittanceTask(scenario)(params)``. J is capped at ``unstable_cost × horizon``; when the
     run goes unstable, that step's reward brings the return to the documented penalty
     −unstable_cost · T_h · (2 − t_fail / T_h), worse than every stable episode.

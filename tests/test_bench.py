@@ -1,0 +1,56 @@
+"""Smoke test of ``python -m harness bench`` (issue 5): it runs, prints the table and writes the
+CSV with the machine's description. Speed targets are not asserted: they depend on the machine
+and its load, which is what the bench itself reports."""
+
+from __future__ import annotations
+
+import pytest
+
+from harness import bench, cli
+
+RESULTS = {"PASS", "FAIL", "INFO", "ERROR"}
+
+
+@pytest.fixture(scope="module")
+def quick_csv(tmp_path_factory):
+    out = tmp_path_factory.mktemp("bench") / "bench.csv"
+    code = bench.main(["--quick", "--only", "exo,env", "--out", str(out)])
+    return code, out
+
+
+def test_quick_bench_writes_the_table(quick_csv, capsys):
+    code, out = quick_csv
+    assert code in (0, 1)  # 1: a target missed on this machine; never an error of the bench
+    text = out.read_text()
+    header = [line for line in text.splitlines() if line.startswith("# ")]
+    keys = {line[2:].split(":", 1)[0] for line in header}
+    for key in ("cpu", "cores", "python", "numpy", "numba", "gymnasium", "torch", "git commit",
+                "date", "mode", "bench wall time"):
+        assert key in keys, key
+    rows = bench.read_csv(out)
+    assert rows and list(rows[0]) == list(bench.COLUMNS)
+    ids = {row["id"] for row in rows}
+    assert {"machine_parallelism", "exo_1core_vs_reference", "exo_1core_absolute",
+            "exo_allcores", "env_single"} <= ids
+    for row in rows:
+        assert row["result"] in RESULTS, row
+        assert row["result"] != "ERROR", row["note"]
+        if row["result"] in ("PASS", "FAIL"):
+            assert row["target"]
+            assert float(row["value"]) > 0
+        if row["baseline"]:
+            assert float(row["ratio"]) > 0
+
+
+def test_bad_flags_exit_2(capsys):
+    assert bench.main(["--only", "nonsense"]) == 2
+    assert "valid choices" in capsys.readouterr().err
+    assert bench.main(["--repeats", "0"]) == 2
+    assert cli.main(["bench", "--no-such-flag"]) == 2
+
+
+def test_table_formats_missing_values():
+    rows = [bench.Row("a", "figure a", 3.0, "s", 30.0, "base", 10.0, ">= 10x", "PASS"),
+            bench.Row("b", "figure b", None, "", result="ERROR", note="why")]
+    text = bench.table(rows)
+    assert "figure a" in text and "10.0x" in text and "ERROR" in text
