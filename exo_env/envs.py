@@ -37,7 +37,7 @@ from . import dynamics as D
 from .model import PackedScenarios, expand_admittance
 from .params import Scenario, Weights
 from .scenarios import get_scenario, sample_scenario
-from .task import JOINTS, PARAM_NAMES, SEED_BOUNDS, metrics_from_accumulators
+from .task import metrics_from_accumulators, parameter_box, parameter_names
 
 __all__ = [
     "ExoAdmittanceEnv", "ExoAdmittanceVectorEnv", "ExoAdmittanceTuningEnv",
@@ -80,19 +80,6 @@ def _log_box(bounds):
     b = np.asarray(bounds, dtype=float)
     log_lo = np.log(b[..., 0])
     return log_lo, np.log(b[..., 1]) - log_lo
-
-
-def _check_bounds(bounds, per_joint):
-    """The (d, 2) box from a (3, 2) one (M_d, B_d, K_d rows), repeated for hip and knee."""
-    box = SEED_BOUNDS if bounds is None else np.asarray(bounds, dtype=float)
-    if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] <= 0) \
-            or np.any(box[:, 0] >= box[:, 1]):
-        raise ValueError(f"bounds must be a (3, 2) array of 0 < low < high, got {box!r}")
-    return np.vstack([box, box]) if per_joint else box.copy()
-
-
-def _param_names(per_joint):
-    return tuple(f"{p}_{j}" for j in JOINTS for p in PARAM_NAMES) if per_joint else PARAM_NAMES
 
 
 # --- the observation ----------------------------------------------------------------------------
@@ -432,8 +419,8 @@ class ExoAdmittanceEnv(gym.Env):
                                      self.metadata["render_modes"])
         self.scenario = scenario
         self.per_joint = bool(per_joint)
-        self.bounds = _check_bounds(bounds, self.per_joint)
-        self.names = _param_names(self.per_joint)
+        self.bounds = parameter_box(bounds, self.per_joint)
+        self.names = parameter_names(self.per_joint)
         self.dim = len(self.names)
         self.control_dt = float(control_dt)
         self.render_mode = render_mode
@@ -522,8 +509,8 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         self.num_envs = int(num_envs)
         self.scenario = scenario
         self.per_joint = bool(per_joint)
-        self.bounds = _check_bounds(bounds, self.per_joint)
-        self.names = _param_names(self.per_joint)
+        self.bounds = parameter_box(bounds, self.per_joint)
+        self.names = parameter_names(self.per_joint)
         self.dim = len(self.names)
         self.control_dt = float(control_dt)
         self.render_mode = render_mode
@@ -679,8 +666,8 @@ class ExoAdmittanceTuningEnv(gym.Env):
                                      self.metadata["render_modes"])
         self.scenario = scenario
         self.per_joint = bool(per_joint)
-        self.bounds = _check_bounds(bounds, self.per_joint)
-        self.names = _param_names(self.per_joint)
+        self.bounds = parameter_box(bounds, self.per_joint)
+        self.names = parameter_names(self.per_joint)
         self.dim = len(self.names)
         self.render_mode = render_mode
         self.action_space = spaces.Box(-1.0, 1.0, (self.dim,), np.float32)

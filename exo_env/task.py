@@ -32,6 +32,21 @@ PARAM_NAMES = ("M_d", "B_d", "K_d")
 JOINTS = ("hip", "knee")
 
 
+def parameter_box(bounds=None, per_joint: bool = False) -> np.ndarray:
+    """The (d, 2) search box from a (3, 2) one (rows M_d, B_d, K_d; default the seed's),
+    repeated for hip and knee when ``per_joint``."""
+    box = SEED_BOUNDS if bounds is None else np.asarray(bounds, dtype=float)
+    if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] <= 0) \
+            or np.any(box[:, 0] >= box[:, 1]):
+        raise ValueError(f"bounds must be a (3, 2) array of 0 < low < high, got {box!r}")
+    return np.vstack([box, box]) if per_joint else box.copy()
+
+
+def parameter_names(per_joint: bool = False) -> tuple[str, ...]:
+    """(M_d, B_d, K_d), or per joint (M_d_hip, B_d_hip, K_d_hip, M_d_knee, B_d_knee, K_d_knee)."""
+    return tuple(f"{p}_{j}" for j in JOINTS for p in PARAM_NAMES) if per_joint else PARAM_NAMES
+
+
 def metrics_from_accumulators(acc: np.ndarray, status: int) -> dict:
     """Readable metrics of one finished episode from the kernel's accumulators.
 
@@ -138,15 +153,8 @@ class AdmittanceTask:
         self.weights = weights if weights is not None else Weights()
         if not isinstance(self.weights, Weights):
             raise TypeError(f"weights must be exo_env.Weights, got {type(self.weights).__name__}")
-        box = SEED_BOUNDS if bounds is None else np.asarray(bounds, dtype=float)
-        if box.shape != (3, 2) or not np.all(np.isfinite(box)) or np.any(box[:, 0] <= 0) \
-                or np.any(box[:, 0] >= box[:, 1]):
-            raise ValueError(f"bounds must be a (3, 2) array of 0 < low < high, got {box!r}")
-        self.bounds = np.vstack([box, box]) if self.per_joint else box.copy()
-        self.names = (
-            tuple(f"{p}_{j}" for j in JOINTS for p in PARAM_NAMES) if self.per_joint
-            else PARAM_NAMES
-        )
+        self.bounds = parameter_box(bounds, self.per_joint)
+        self.names = parameter_names(self.per_joint)
         self.dim = len(self.names)
         self._packed = PackedScenarios(self.scenarios, self.weights)
 
