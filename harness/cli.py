@@ -196,4 +196,7 @@ def _bench(argv: list[str]) -> int:
     if importlib.util.find_spec("harness.bench") is None:
         return _fail("`harness bench` is not implemented yet (issue 5: harness/bench.py "
                      "providing main(argv) -> int)")
-    return int(importlib.import_module("harness.bench").main(argv) or 0)
+    try:
+        return int(importlib.import_module("harness.bench").main(argv) or 0)
+    except SystemExit as exc:  # an argparse-based bench reporting a bad flag
+        return int(exc.code or 0)

@@ -64,13 +64,19 @@ def convergence(curves: pd.DataFrame, problem: str, methods: list[str], f_opt: f
     if use_log_y:
         positive = values[values > 0]
         floor = float(positive.min()) if len(positive) else 1e-300
-        ax.set_yscale("symlog", linthresh=max(floor, 1e-300)) if (values == 0).any() \
-            else ax.set_yscale("log")
+        if (values == 0).any():  # some runs hit the optimum exactly: log is undefined at 0
+            ax.set_yscale("symlog", linthresh=max(floor, 1e-300))
+            ax.set_ylim(bottom=0)  # values are >= 0: no negative half
+        else:
+            ax.set_yscale("log")
     ax.set_xlabel("evaluations")
     ax.set_ylabel("best-so-far - f_opt" if not math.isnan(f_opt) else "best-so-far")
     ax.set_title(f"{problem}: median and interquartile range over runs")
     ax.grid(True, which="major", alpha=0.3)
-    ax.legend(fontsize=8, ncol=2)
+    if ax.lines:
+        ax.legend(fontsize=8, ncol=2)
+    else:
+        ax.text(0.5, 0.5, "no usable runs", ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
     fig.savefig(path)
     return path

@@ -122,6 +122,7 @@ def _env_class():
             from gymnasium import spaces
 
             dim = bounds.shape[0]
+            self.render_mode = None  # SB3 warns about VecEnvs without one
             super().__init__(
                 n_envs,
                 spaces.Box(0.0, 1.0, shape=(1,), dtype=np.float32),

@@ -102,9 +102,8 @@ def catalogue() -> dict[str, str]:
     for name in SEED_FUNCTIONS:
         fn = benchmarks.get(name)
         lines[name] = f"seed paper {name}, {fn.dim}-D: {_first_line(fn.description)}"
-    for name in SEED_FUNCTIONS:
-        lines[f"{name}-shifted"] = f"{name} with its optimum moved by a seeded shift (origin bias)"
-        lines[f"{name}-rotated"] = f"{name} shifted and rotated"
+    lines["F<n>-shifted"] = "F1 ... F8 with the optimum moved by a seeded shift (origin bias)"
+    lines["F<n>-rotated"] = "F1 ... F8 shifted and rotated"
     try:
         import exo_env
     except ImportError as exc:  # the task is still a name even if its package is broken here
@@ -323,7 +322,13 @@ def _target(opts: dict[str, Any], f_opt: float | None, tol: float | None) -> flo
 
 
 def _first_line(text: str) -> str:
-    return (text or "").strip().splitlines()[0] if (text or "").strip() else ""
+    """The first sentence of the first line: ``list`` prints one short line per entry."""
+    text = (text or "").strip()
+    if not text:
+        return ""
+    line = text.splitlines()[0]
+    end = re.search(r"\.\s+(?=[A-Z])", line)
+    return line[: end.start() + 1] if end else line
 
 
 def _csv(items) -> str:

@@ -144,7 +144,9 @@ def fmt(value, digits: int = 3) -> str:
         return "–"
     if value == 0:
         return "0"
-    if 1e-3 <= abs(value) < 1e5:
+    if 1e3 <= abs(value) < 1e6:  # -12554 rather than -1.26e+04, as the seed prints F4
+        return f"{value:.0f}"
+    if 1e-3 <= abs(value) < 1e3:
         return f"{value:.{digits}g}"
     return f"{value:.{max(digits - 1, 1)}e}"
 
@@ -272,7 +274,6 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
             "- `summary.csv`, `tests.csv` (section column: pairwise, wtl, friedman, rank, "
             "posthoc), `leaderboard.csv`" + (", `paper_table2.csv`" if table2 is not None else "")
             + ".",
-            "- Rebuild with `python -m harness report " + folder.as_posix() + "`; export for "
-            "IOHanalyzer with `python -m harness export " + folder.as_posix()
-            + " --format iohprofiler`.", ""]
+            "- Rebuild with `python -m harness report DIR` (DIR: this folder); export for "
+            "IOHanalyzer with `python -m harness export DIR --format iohprofiler`.", ""]
     return "\n".join(out)

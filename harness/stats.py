@@ -190,7 +190,10 @@ def tests_table(pairs: pd.DataFrame, wtl: pd.DataFrame, fried: dict,
                          "p_value": float(posthoc.loc[a, b])})
     columns = ["section", "problem", "method", "reference", "n", "n_reference", "statistic",
                "p_value", "p_holm", "a12", "mark", "value"]
-    return pd.DataFrame(rows).reindex(columns=columns)
+    table = pd.DataFrame(rows).reindex(columns=columns)
+    for name in ("n", "n_reference"):
+        table[name] = table[name].astype("Int64")
+    return table
 
 
 def leaderboard(usable: pd.DataFrame, wtl: pd.DataFrame, fried: dict, methods: list[str],

@@ -1,0 +1,674 @@
+"""The harness: studies, seeds, executors, the store, the statistics, the report and the export.
+
+Most tests run tiny studies in-process through ``harness.cli.main``; the few that need another
+process (kill-and-resume, the process pool, Dask) keep their studies small. Problems are the
+seed's benchmark functions (cheap); the exoskeleton task appears with a budget of two populations.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+import zlib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from harness import cli, executors, methods, problems, report, runner, seeding, stats, study
+from harness.store import Store
+
+REPO = Path(__file__).resolve().parent.parent
+VOLATILE = ["wall_time_s", "timestamp"]  # the only columns allowed to differ between two runs
+
+
+def write_study(folder: Path, name: str, text: str) -> Path:
+    path = folder / f"{name}.toml"
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+def comparable(folder: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
+    runs = pd.read_csv(folder / "runs.csv").drop(columns=VOLATILE)
+    curves = pd.read_csv(folder / "curves.csv")
+    return runs, curves
+
+
+def assert_same_results(a: Path, b: Path) -> None:
+    runs_a, curves_a = comparable(a)
+    runs_b, curves_b = comparable(b)
+    pd.testing.assert_frame_equal(runs_a, runs_b)
+    pd.testing.assert_frame_equal(curves_a, curves_b)
+
+
+def run_cli(*args: str) -> int:
+    return cli.main(["run", *args, "--no-progress"])
+
+
+def run_quick(path: Path, out: Path, executor: str = "serial", **kwargs) -> runner.Outcome:
+    """A study run without the report (figures take seconds; most tests need only the store)."""
+    return runner.run_study(study.load(str(path)), out, executor=executor, progress=False,
+                            build_report=False, **kwargs)
+
+
+SMALL = """
+    description = "small"
+    seed = 7
+    runs = 3
+    budget = 300
+    methods = ["izoa", "pso", "random"]
+    problems = ["F1", "F8"]
+"""
+
+
+# --------------------------------------------------------------------------------------------
+# Seeds
+
+
+def test_run_seed_is_pinned_and_uses_a_stable_hash():
+    # A stored study is only reproducible if this derivation never changes.
+    expected = np.random.SeedSequence([2025, seeding.stable_hash("F1"), seeding.stable_hash("izoa"),
+                                       0]).generate_state(1, dtype=np.uint64)[0] >> np.uint64(1)
+    assert seeding.run_seed(2025, "F1", "izoa", 0) == int(expected)
+    assert seeding.stable_hash("izoa") == zlib.crc32(b"izoa")
+    seeds = {seeding.run_seed(2025, p, m, r) for p in ("F1", "F2") for m in ("izoa", "pso")
+             for r in range(5)}
+    assert len(seeds) == 20
+
+
+def test_seed_is_the_same_in_a_process_with_another_hash_seed():
+    code = "from harness import seeding; print(seeding.run_seed(3, 'exo', 'woa', 4))"
+    out = subprocess.run([sys.executable, "-c", code], cwd=REPO, capture_output=True, text=True,
+                         env={**os.environ, "PYTHONHASHSEED": "12345"}, check=True)
+    assert int(out.stdout) == seeding.run_seed(3, "exo", "woa", 4)
+
+
+def test_a_runs_result_does_not_depend_on_the_other_runs_of_the_study(tmp_path):
+    big = write_study(tmp_path, "big", SMALL.replace("[", '["woa", ', 1))
+    small = write_study(tmp_path, "small", """
+        seed = 7
+        runs = 2
+        budget = 300
+        methods = ["random"]
+        problems = ["F8"]
+    """)
+    run_quick(big, tmp_path / "a")
+    run_quick(small, tmp_path / "b")
+    a, _ = comparable(tmp_path / "a")
+    b, _ = comparable(tmp_path / "b")
+    key = ["problem", "method", "run"]
+    cols = ["seed", "best", "best_x", "evaluations", "config_hash"]
+    merged = b.merge(a, on=key, suffixes=("_b", "_a"))
+    assert len(merged) == 2
+    for col in cols:
+        assert (merged[f"{col}_a"] == merged[f"{col}_b"]).all(), col
+
+
+# --------------------------------------------------------------------------------------------
+# Study files and flags
+
+
+@pytest.mark.parametrize("body, flags, words", [
+    (SMALL.replace('"pso"', '"psoo"'), [], ["methods", "psoo", "izoa", "random", "ppo"]),
+    (SMALL.replace('"F8"', '"F9"'), [], ["problems", "F9", "F1", "exo"]),
+    (SMALL.replace("budget = 300", "budget = 20"), [], ["budget", "20", "pop_size"]),
+    (SMALL.replace("runs = 3", ""), [], ["missing field", "runs"]),
+    (SMALL + "budjet = 3\n", [], ["budjet", "valid fields", "budget"]),
+    (SMALL + "[options.pso]\nno_such_option = 1\n", [], ["options.pso", "no_such_option"]),
+    (SMALL + 'reference = "gwo"\n', [], ["reference", "gwo", "izoa"]),
+    (SMALL, ["--methods", "izoa,nope"], ["methods", "nope", "woa"]),
+    (SMALL, ["--budget", "10"], ["budget", "pop_size"]),
+    (SMALL, ["--runs", "0"], ["--runs", "at least 1"]),
+    (SMALL, ["--executor", "threads"], ["--executor", "serial", "process", "dask"]),
+    (SMALL, ["--scheduler", "tcp://127.0.0.1:1", "--executor", "serial"], ["--scheduler",
+                                                                           "dask"]),
+])
+def test_bad_study_or_flag_exits_nonzero_naming_the_field_and_writes_nothing(
+        tmp_path, capsys, body, flags, words):
+    path = write_study(tmp_path, "bad", body)
+    out = tmp_path / "out"
+    code = cli.main(["run", str(path), "--out", str(out), "--no-progress", *flags])
+    err = capsys.readouterr().err
+    assert code == 2
+    for word in words:
+        assert word in err, (word, err)
+    assert not out.exists()
+
+
+def test_unknown_study_name_lists_the_shipped_ones(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert cli.main(["run", "no-such-study"]) == 2
+    err = capsys.readouterr().err
+    assert "default" in err and "paper-table2" in err
+    assert not (tmp_path / "results").exists()
+
+
+def test_shipped_studies_are_valid_and_paper_table2_is_the_seed_setup():
+    names = study.available_studies()
+    assert {"default", "paper-table2"} <= set(names)
+    for name in names:
+        study.load(name)  # raises StudyError if a shipped file is broken
+    paper = study.load("paper-table2")
+    assert paper.methods == ("izoa", "zoa", "pso", "gwo", "woa", "random")
+    assert [p.name for p in paper.problems] == [f"F{i}" for i in range(1, 9)]
+    assert (paper.runs, paper.budget, paper.pop_size, paper.seed_table2) == (30, 18030, 30, True)
+    default = study.load("default")
+    assert set(default.methods) == {"izoa", "zoa", "pso", "gwo", "woa", "random", "ppo"}
+    assert {"exo", *[f"F{i}" for i in range(1, 9)]} == {p.name for p in default.problems}
+    assert default.budget_for("exo") == 3030 and default.budget_for("F1") == 18030
+
+
+def test_every_method_gets_the_same_budget_on_a_problem():
+    s = study.load("default")
+    tasks = s.tasks()
+    for name in {t["problem"]["name"] for t in tasks}:
+        assert len({t["budget"] for t in tasks if t["problem"]["name"] == name}) == 1
+
+
+def test_list_prints_studies_problems_and_methods(capsys):
+    assert cli.main(["list"]) == 0
+    out = capsys.readouterr().out
+    for word in ("default", "paper-table2", "F1", "F<n>-shifted", "exo-robust", "izoa", "ppo",
+                 "random"):
+        assert word in out
+
+
+def test_problem_names_resolve_and_unknown_ones_list_choices():
+    assert problems.resolve("F3").options == {"function": "F3"}
+    assert problems.resolve("F4-rotated").options["rotate"] is True
+    assert problems.resolve("bbob-f3-i2-d5").options == {"fid": 3, "instance": 2, "dim": 5}
+    robust = problems.resolve("exo-robust")
+    assert isinstance(robust.options["scenario"], list) and len(robust.options["scenario"]) > 1
+    with pytest.raises(problems.ProblemError, match="valid choices: F1"):
+        problems.resolve("F0")
+    with pytest.raises(problems.ProblemError, match="unknown option 'scenarioo'"):
+        problems.resolve("x", {"x": {"kind": "exo", "scenarioo": "weak"}})
+
+
+def test_noisy_problem_reproduces_from_its_seed():
+    spec = problems.resolve("F3")
+    X = np.full((4, 30), 0.1)
+    a = problems.build(spec, noise_seed=1).evaluate(X)
+    b = problems.build(spec, noise_seed=1).evaluate(X)
+    c = problems.build(spec, noise_seed=2).evaluate(X)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)
+    assert problems.build(spec).target is None  # noise: no success target
+    assert problems.build(problems.resolve("F1")).target == pytest.approx(1e-8)
+
+
+def test_the_exoskeleton_task_is_built_once_per_process():
+    spec = problems.resolve("exo")
+    first = problems.build(spec, noise_seed=1)
+    assert problems.build(spec, noise_seed=2) is first
+    assert first.dim == 3 and first.target is None
+
+
+# --------------------------------------------------------------------------------------------
+# Budgets and methods
+
+
+def test_evaluation_log_refuses_evaluations_beyond_the_budget():
+    log = methods.EvaluationLog(lambda X: X.sum(axis=1), budget=5)
+    log(np.ones((3, 2)))
+    with pytest.raises(methods.BudgetExceeded):
+        log(np.ones((3, 2)))
+    assert log.evaluations == 3
+    values = log(np.array([[0.0, -1.0], [np.nan, np.nan]]))
+    assert np.isnan(values[1]) and log.best == -1.0
+    assert list(log.best_so_far()) == [2.0, 2.0, 2.0, -1.0, -1.0]
+
+
+@pytest.mark.parametrize("budget", [37, 128, 300])
+def test_ppo_uses_exactly_its_budget_and_is_deterministic(budget):
+    fn = problems.build(problems.resolve("F8"))
+    results = []
+    for _ in range(2):
+        log = methods.EvaluationLog(fn.evaluate, budget)
+        methods.run("ppo", log, fn.bounds, pop_size=30, seed=11, options={"n_steps": 8})
+        assert log.evaluations == budget
+        trace = log.best_so_far()
+        assert np.all(np.diff(trace) <= 0) and trace[-1] == log.best
+        assert np.all((log.best_x >= fn.bounds[:, 0]) & (log.best_x <= fn.bounds[:, 1]))
+        results.append((log.best, tuple(log.best_x)))
+    assert results[0] == results[1]
+
+
+def test_ppo_options_are_checked():
+    with pytest.raises(methods.MethodError, match="valid options: n_envs"):
+        methods.check_options("ppo", {"n_stepz": 3}, 30)
+
+
+# --------------------------------------------------------------------------------------------
+# Executors give identical stored results
+
+
+@pytest.fixture(scope="module")
+def dask_cluster():
+    distributed = pytest.importorskip("distributed")
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                       host="127.0.0.1", dashboard_address=None,
+                                       env={"NUMBA_NUM_THREADS": "1"})
+    yield cluster
+    cluster.close()
+
+
+EXECUTOR_STUDY = """
+    seed = 3
+    runs = 2
+    budget = 200
+    methods = ["izoa", "woa", "random", "ppo"]
+    problems = ["F8", "F3", "exo"]
+    [budgets]
+    exo = 60
+    [options.ppo]
+    n_steps = 4
+"""
+
+
+def test_serial_process_and_dask_executors_store_identical_results(tmp_path, dask_cluster):
+    path = write_study(tmp_path, "ex", EXECUTOR_STUDY)
+    run_quick(path, tmp_path / "serial")
+    run_quick(path, tmp_path / "process", "process", workers=2)
+    run_quick(path, tmp_path / "dask", "dask", scheduler=dask_cluster.scheduler_address)
+    runs, _ = comparable(tmp_path / "serial")
+    assert len(runs) == 3 * 4 * 2 and (runs["status"] == "ok").all()
+    assert (runs["evaluations"] == runs["budget"]).all()
+    assert_same_results(tmp_path / "serial", tmp_path / "process")
+    assert_same_results(tmp_path / "serial", tmp_path / "dask")
+
+
+def test_dask_local_cluster_without_an_address(tmp_path):
+    pytest.importorskip("distributed")
+    path = write_study(tmp_path, "s", SMALL.replace("runs = 3", "runs = 1"))
+    run_quick(path, tmp_path / "serial")
+    run_quick(path, tmp_path / "dask", "dask", workers=1)
+    assert_same_results(tmp_path / "serial", tmp_path / "dask")
+    assert "LocalCluster" in Store(tmp_path / "dask").read_settings()["executor"]
+
+
+KILL_STUDY = """
+    seed = 5
+    runs = 8
+    budget = 18030
+    methods = ["izoa", "zoa", "gwo", "woa", "pso"]
+    problems = ["F1"]
+"""
+
+
+def test_a_dask_worker_killed_mid_study_loses_no_run(tmp_path, dask_cluster):
+    import threading
+
+    from distributed import Client
+
+    path = write_study(tmp_path, "k", KILL_STUDY)
+    run_quick(path, tmp_path / "serial")
+    client = Client(dask_cluster)
+    pids = client.run(os.getpid)
+    log = tmp_path / "dask" / "runs.jsonl"
+    killed = []
+
+    def kill_one_worker_after_the_first_result():
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            if log.exists() and log.read_bytes().count(b"\n") >= 2:
+                busy = [w for w, tasks in client.processing().items() if tasks]
+                victim = busy[0] if busy else next(iter(pids))
+                os.kill(pids[victim], signal.SIGKILL)
+                killed.append(victim)
+                return
+            time.sleep(0.01)
+
+    thread = threading.Thread(target=kill_one_worker_after_the_first_result)
+    thread.start()
+    outcome = run_quick(path, tmp_path / "dask", "dask", scheduler=dask_cluster.scheduler_address)
+    thread.join()
+    client.close()
+    assert killed, "the test never killed a worker"
+    assert outcome.failed == 0
+    assert_same_results(tmp_path / "serial", tmp_path / "dask")
+
+
+def test_process_pool_resubmits_the_runs_of_a_worker_that_died(tmp_path, monkeypatch):
+    module = tmp_path / "dies_once.py"
+    marker = tmp_path / "died"
+    module.write_text(textwrap.dedent(f"""
+        import os
+        import numpy as np
+
+        def sphere(X):
+            if not os.path.exists({str(marker)!r}):
+                open({str(marker)!r}, "w").close()
+                os._exit(13)  # the worker process dies in the middle of a run
+            return (np.asarray(X) ** 2).sum(axis=1)
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    path = write_study(tmp_path, "d", """
+        runs = 2
+        budget = 60
+        methods = ["pso"]
+        problems = ["dies"]
+        [problem.dies]
+        kind = "python"
+        function = "dies_once:sphere"
+        bounds = [[-1.0, 1.0], [-1.0, 1.0]]
+    """)
+    assert run_quick(path, tmp_path / "out", "process", workers=2).failed == 0
+    runs, _ = comparable(tmp_path / "out")
+    assert marker.exists() and len(runs) == 2 and (runs["status"] == "ok").all()
+
+
+# --------------------------------------------------------------------------------------------
+# Nothing lost, nothing made up
+
+
+def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path):
+    path = write_study(tmp_path, "kill", KILL_STUDY)
+    total = 8 * 5
+    run_quick(path, tmp_path / "whole")
+
+    out = tmp_path / "killed"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "harness", "run", str(path), "--executor", "serial",
+         "--out", str(out), "--no-progress"],
+        cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    log = out / "runs.jsonl"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log.exists() and log.read_bytes().count(b"\n") >= 5:
+            break
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    finished = log.read_bytes().count(b"\n")
+    assert 0 < finished < total, "the kill did not land mid-study"
+    with open(log, "ab") as handle:  # as if the kill had also cut a line in half
+        handle.write(b'{"problem": {"name": "F1"}, "method": "izoa", "ru')
+
+    assert run_quick(path, out).executed == total - finished
+    assert_same_results(tmp_path / "whole", out)
+    records = [json.loads(line) for line in log.read_text().splitlines()]
+    assert len(records) == total  # the finished runs were not run twice
+    assert len({(r["method"], r["run"]) for r in records}) == total
+
+
+def test_changed_configuration_is_refused_unless_fresh(tmp_path, capsys):
+    path = write_study(tmp_path, "c", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    before = (out / "runs.jsonl").read_bytes()
+
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0  # all skipped
+    assert "0 run now" in capsys.readouterr().out
+    assert (out / "runs.jsonl").read_bytes() == before
+
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--budget", "330") == 2
+    err = capsys.readouterr().err
+    assert "budget: stored 300, now 330" in err and "--fresh" in err
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--seed", "8") == 2
+    assert "seed" in capsys.readouterr().err
+    # one method with another budget on a problem the others were run on: unfair, refused
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--methods", "gwo",
+                   "--budget", "330") == 2
+    assert "every method must get the same problem and budget" in capsys.readouterr().err
+    assert (out / "runs.jsonl").read_bytes() == before
+
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--budget", "330",
+                   "--fresh") == 0
+    runs, _ = comparable(out)
+    assert len(runs) == 2 * 3 * 3 and (runs["budget"] == 330).all()
+
+
+def test_adding_runs_and_methods_reuses_the_stored_runs(tmp_path, capsys):
+    path = write_study(tmp_path, "g", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--runs", "2",
+                   "--methods", "izoa") == 0
+    capsys.readouterr()
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    assert "(4 already stored, 14 run now" in capsys.readouterr().out
+    assert run_cli(str(path), "--executor", "serial", "--out", str(tmp_path / "once")) == 0
+    assert_same_results(out, tmp_path / "once")
+
+
+def test_a_run_whose_objective_raises_is_recorded_as_failed(tmp_path, monkeypatch):
+    (tmp_path / "raising_objective.py").write_text(textwrap.dedent("""
+        import numpy as np
+        calls = {"n": 0}
+
+        def flaky(X):
+            calls["n"] += 1
+            if calls["n"] > 3:
+                raise FloatingPointError("simulator diverged")
+            return (np.asarray(X) ** 2).sum(axis=1)
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    path = write_study(tmp_path, "f", """
+        runs = 2
+        budget = 300
+        methods = ["izoa", "random"]
+        problems = ["F8", "flaky"]
+        [problem.flaky]
+        kind = "python"
+        function = "raising_objective:flaky"
+        bounds = [[-1.0, 1.0], [-1.0, 1.0]]
+    """)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 1
+    runs = pd.read_csv(out / "runs.csv", keep_default_na=False)
+    failed = runs[runs["status"] == "failed"]
+    assert len(runs) == 8 and len(failed) == 4
+    assert set(failed["problem"]) == {"flaky"}
+    assert failed["error"].str.contains("FloatingPointError: simulator diverged").all()
+    assert (failed.loc[failed.index[0], "evaluations"]) == 90  # three batches of 30 were spent
+    text = (out / "report.md").read_text()
+    assert "**4 failed**" in text and "simulator diverged" in text
+    summary = pd.read_csv(out / "summary.csv")
+    assert summary.loc[summary["problem"] == "flaky", "failed"].tolist() == [2, 2]
+    # running again retries the failed runs (only those) and still stores one row per run
+    outcome = run_quick(path, out)
+    assert (outcome.skipped, outcome.executed, outcome.failed) == (4, 4, 4)
+    assert len(pd.read_csv(out / "runs.csv")) == 8
+
+
+# --------------------------------------------------------------------------------------------
+# Report, statistics, export
+
+
+@pytest.fixture(scope="module")
+def finished_study(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("study")
+    path = write_study(folder, "rep", """
+        seed = 11
+        runs = 6
+        budget = 600
+        methods = ["izoa", "zoa", "gwo", "random"]
+        problems = ["F1", "F5", "F7", "F8"]
+        seed_table2 = true
+    """)
+    out = folder / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    return out
+
+
+def test_report_is_rebuilt_from_the_store_alone(finished_study, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(finished_study, copy)
+    for name in ("summary.csv", "tests.csv", "leaderboard.csv", "report.md", "paper_table2.csv"):
+        (copy / name).unlink()
+    shutil.rmtree(copy / "figures")
+    assert cli.main(["report", str(copy)]) == 0
+    for name in ("summary.csv", "tests.csv", "leaderboard.csv", "paper_table2.csv"):
+        pd.testing.assert_frame_equal(pd.read_csv(copy / name), pd.read_csv(finished_study / name))
+    assert (copy / "report.md").read_text() == (finished_study / "report.md").read_text()
+    figures = {p.name for p in (copy / "figures").iterdir()}
+    assert {"final_values.png", "critical_difference.png", "convergence_F1.png"} <= figures
+
+    (copy / "runs.jsonl").unlink()  # the CSVs alone are enough as well
+    assert cli.main(["report", str(copy)]) == 0
+    pd.testing.assert_frame_equal(pd.read_csv(copy / "summary.csv"),
+                                  pd.read_csv(finished_study / "summary.csv"))
+
+
+def test_report_tables_hold_what_the_issue_lists(finished_study):
+    runs = pd.read_csv(finished_study / "runs.csv")
+    for col in ("study", "problem", "method", "run", "seed", "budget", "evaluations", "best",
+                "best_x", "wall_time_s", "version", "commit", "timestamp"):
+        assert col in runs.columns
+    assert len(json.loads(runs.loc[0, "best_x"])) == 30
+    curves = pd.read_csv(finished_study / "curves.csv")
+    assert set(curves.groupby(["problem", "method", "run"])["evaluations"].max()) == {600}
+    assert (curves.groupby(["problem", "method", "run"])["best"].apply(
+        lambda s: (np.diff(s.to_numpy()) <= 0).all())).all()
+    summary = pd.read_csv(finished_study / "summary.csv")
+    assert {"mean", "std", "best", "median", "worst", "success_rate",
+            "mean_evals_to_target"} <= set(summary.columns)
+    tests = pd.read_csv(finished_study / "tests.csv")
+    assert set(tests["section"]) == {"pairwise", "wtl", "friedman", "rank", "posthoc"}
+    pairwise = tests[tests["section"] == "pairwise"]
+    assert len(pairwise) == 4 * 3 and set(pairwise["mark"]) <= {"+", "=", "-"}
+    assert (pairwise["p_holm"] >= pairwise["p_value"] - 1e-15).all()
+    board = pd.read_csv(finished_study / "leaderboard.csv")
+    assert list(board["position"]) == [1, 2, 3, 4]
+    assert board["avg_rank"].is_monotonic_increasing
+    assert board.loc[board["method"] == "random", "avg_rank"].item() >= 3
+    assert {"mean:F1", "study", "version", "budget", "reference"} <= set(board.columns)
+    text = (finished_study / "report.md").read_text()
+    assert "Friedman" in text and "W/T/L" in text and "figures/critical_difference.png" in text
+
+
+def test_paper_table2_layout_sets_the_seeds_numbers_beside_ours(finished_study):
+    table = pd.read_csv(finished_study / "paper_table2.csv")
+    row = table[(table["function"] == "F4") & (table["statistic"] == "mean")].iloc[0]
+    assert row["izoa (seed)"] == -12346 and row["zoa (seed)"] == -6410.9
+    summary = pd.read_csv(finished_study / "summary.csv")
+    ours = summary[(summary["problem"] == "F1") & (summary["method"] == "gwo")]["std"].item()
+    got = table[(table["function"] == "F1") & (table["statistic"] == "std")]["gwo (ours)"].item()
+    assert got == pytest.approx(ours)
+    assert "Xu & Wu 2025" in (finished_study / "report.md").read_text()
+
+
+def test_a_run_with_another_evaluation_count_is_refused(finished_study, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(finished_study, copy)
+    lines = (copy / "runs.jsonl").read_text().splitlines()
+    record = json.loads(lines[0])
+    record["evaluations"] = record["budget"] - 1
+    lines[0] = json.dumps(record)
+    (copy / "runs.jsonl").write_text("\n".join(lines) + "\n")
+    assert cli.main(["report", str(copy)]) == 0
+    summary = pd.read_csv(copy / "summary.csv")
+    row = summary[(summary["problem"] == record["problem"]["name"])
+                  & (summary["method"] == record["method"])].iloc[0]
+    assert row["runs"] == 5 and row["refused"] == 1
+    assert "1 refused" in (copy / "report.md").read_text()
+
+
+def test_pairwise_statistics_against_scipy_and_statsmodels():
+    from scipy.stats import mannwhitneyu
+    from statsmodels.stats.multitest import multipletests
+
+    rng = np.random.default_rng(0)
+    rows = []
+    for problem, shift in (("P1", 5.0), ("P2", 0.0), ("P3", -5.0)):
+        for method, offset in (("ref", 0.0), ("m", shift)):
+            for run, value in enumerate(rng.normal(10 + offset, 1.0, 10)):
+                rows.append({"problem": problem, "method": method, "run": run, "best": value})
+    frame = pd.DataFrame(rows)
+    table = stats.pairwise(frame, "ref").set_index("problem")
+    assert table.loc["P1", "mark"] == "-" and table.loc["P1", "a12"] < 0.1
+    assert table.loc["P3", "mark"] == "+" and table.loc["P3", "a12"] > 0.9
+    assert table.loc["P2", "mark"] == "="
+    raw = [mannwhitneyu(frame[(frame.problem == p) & (frame.method == "m")]["best"],
+                        frame[(frame.problem == p) & (frame.method == "ref")]["best"]).pvalue
+           for p in ("P1", "P2", "P3")]
+    assert np.allclose(table["p_value"], raw)
+    assert np.allclose(table["p_holm"], multipletests(raw, method="holm")[1])
+    wtl = stats.win_tie_loss(table.reset_index())
+    assert wtl.iloc[0][["wins", "ties", "losses"]].tolist() == [1, 1, 1]
+
+
+def test_identical_samples_tie_and_the_friedman_ranks_are_averaged():
+    frame = pd.DataFrame([{"problem": p, "method": m, "run": r, "best": v}
+                          for p in ("a", "b", "c") for r in range(4)
+                          for m, v in (("x", 0.0), ("y", 0.0), ("z", 1.0))])
+    pairs = stats.pairwise(frame, "x")
+    assert pairs.loc[pairs["method"] == "y", "p_value"].tolist() == [1.0, 1.0, 1.0]
+    fried = stats.friedman(frame, ["x", "y", "z"])
+    assert fried["ranks"].to_dict() == {"x": 1.5, "y": 1.5, "z": 3.0}
+    assert fried["posthoc"].shape == (3, 3)
+
+
+def test_iohprofiler_export_matches_the_format_ioh_writes(finished_study, tmp_path):
+    out = tmp_path / "ioh"
+    assert cli.main(["export", str(finished_study), "--format", "iohprofiler",
+                     "--out", str(out)]) == 0
+    meta_files = sorted(out.glob("*/IOHprofiler_f*.json"))
+    assert len(meta_files) == 4 * 4  # methods x problems
+    meta = json.loads((out / "izoa" / "IOHprofiler_f1_F1.json").read_text())
+    reference_keys = {"version", "suite", "function_id", "function_name", "maximization",
+                      "algorithm", "attributes", "scenarios"}
+    ioh = pytest.importorskip("ioh")
+    logger_dir = tmp_path / "ref"
+    problem = ioh.get_problem(1, 1, 2, ioh.ProblemClass.BBOB)
+    logger = ioh.logger.Analyzer(root=str(logger_dir), folder_name="r", algorithm_name="a")
+    problem.attach_logger(logger)
+    problem([0.5, 0.5])
+    logger.close()
+    written = json.loads(next(logger_dir.rglob("*.json")).read_text())
+    assert set(written) == reference_keys == set(meta)
+    assert set(written["scenarios"][0]) == set(meta["scenarios"][0])
+    assert set(written["scenarios"][0]["runs"][0]) == set(meta["scenarios"][0]["runs"][0])
+    assert meta["attributes"] == written["attributes"] == ["evaluations", "raw_y"]
+    scenario = meta["scenarios"][0]
+    assert scenario["dimension"] == 30 and len(scenario["runs"]) == 6
+    blocks = (out / "izoa" / scenario["path"]).read_text().split("evaluations raw_y\n")[1:]
+    assert len(blocks) == 6
+    for block, run in zip(blocks, scenario["runs"]):
+        data = np.array([[float(v) for v in line.split()] for line in block.strip().splitlines()])
+        assert np.all(np.diff(data[:, 0]) > 0) and np.all(np.diff(data[:, 1]) <= 0)
+        assert data[-1, 0] == 600 == run["evals"] and data[-1, 1] == pytest.approx(run["best"]["y"])
+
+
+def test_report_of_an_empty_folder_fails_cleanly(tmp_path, capsys):
+    assert cli.main(["report", str(tmp_path)]) == 2
+    assert "no stored runs" in capsys.readouterr().err
+
+
+def test_runner_refuses_before_writing(tmp_path):
+    s = study.from_dict({"methods": ["random"], "problems": ["F8"], "runs": 1, "budget": 40},
+                        name="r")
+    runner.run_study(s, tmp_path / "o", executor="serial", progress=False, build_report=False)
+    changed = study.override(s, budget=50)
+    mtime = (tmp_path / "o" / "study.json").stat().st_mtime_ns
+    with pytest.raises(runner.ConfigChanged):
+        runner.run_study(changed, tmp_path / "o", executor="serial", progress=False)
+    assert (tmp_path / "o" / "study.json").stat().st_mtime_ns == mtime
+
+
+def test_bench_is_a_registered_subcommand():
+    assert "bench" in cli.build_parser().format_help()
+    assert executors.EXECUTORS == ("serial", "process", "dask")
+    assert isinstance(report.fmt(-12346.0), str) and report.fmt(-12346.0) == "-12346"
+
+
+def test_robust_exo_and_bbob_problems_build_and_evaluate():
+    robust = problems.build(problems.resolve("exo-robust"))
+    nominal = problems.build(problems.resolve("exo"))
+    P = np.array([[2.0, 12.0, 52.0], [5.0, 30.0, 80.0]])
+    assert robust.evaluate(P).shape == (2,) and np.all(np.isfinite(robust.evaluate(P)))
+    assert not np.allclose(robust.evaluate(P), nominal.evaluate(P))  # averaged over scenarios
+    pytest.importorskip("ioh")
+    bbob = problems.build(problems.resolve("bbob-f1-i1-d5"))
+    assert bbob.dim == 5 and bbob.target == pytest.approx(bbob.f_opt + 1e-8)
+    values = bbob.evaluate(np.zeros((3, 5)))
+    assert values.shape == (3,) and np.all(values >= bbob.f_opt)
