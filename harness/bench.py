@@ -374,18 +374,32 @@ def bench_vector(b: Bench) -> None:
         env.action_space.seed(SEED)
         actions[name] = [env.action_space.sample() for _ in range(s.vec_steps)]
         _run_vec_steps(env, actions[name][:10])  # warm-up
-    times = _interleaved({name: (lambda e=env, a=actions[name]: _run_vec_steps(e, a))
-                          for name, env in envs.items()}, s.repeats)
+    threads = numba.get_num_threads()
+
+    def native_one_thread(e=envs["native"], a=actions["native"]):
+        numba.set_num_threads(1)
+        try:
+            _run_vec_steps(e, a)
+        finally:
+            numba.set_num_threads(threads)
+
+    runs = {name: (lambda e=env, a=actions[name]: _run_vec_steps(e, a))
+            for name, env in envs.items()}
+    if threads > 1:  # the same native env on one thread: how much the threads bring
+        runs["native_1"] = native_one_thread
+    times = _interleaved(runs, s.repeats)
     for env in envs.values():
         env.close()
     n = s.vec_steps * s.vec_envs
     native, sync = n / _median(times["native"]), n / _median(times["sync"])
     ratio = native / sync
+    one = (f"; native on 1 numba thread {_fmt(n / _median(times['native_1']))} env-steps/s"
+           if "native_1" in times else "")
     b.add(Row("vector_native", f"native vector env, {s.vec_envs} envs, env-steps/s, vs sync",
               native, "env-steps/s", sync, f"SyncVectorEnv of {s.vec_envs} ExoAdmittance-v0",
               ratio, ">= 20x", _judge(ratio >= 20), _spread([n / t for t in times["native"]]),
               f"{s.vec_steps} vector steps (autoreset) each, seeded random actions, numba "
-              f"threads {numba.get_num_threads()}, median of {s.repeats}, interleaved"))
+              f"threads {threads}, median of {s.repeats}, interleaved{one}"))
 
 
 class _Counted:
@@ -405,8 +419,8 @@ def bench_mealpy(b: Bench) -> None:
     import metaheuristics as mh
 
     try:
-        import mealpy
         from mealpy import FloatVar
+        from mealpy.swarm_based import GWO, PSO, WOA, ZOA
     except ImportError:
         b.add(Row("mealpy", "metaheuristics vs mealpy 3", None, "s", result="ERROR",
                   note="mealpy is not installed: pip install -e '.[bench]'"))
@@ -428,7 +442,7 @@ def bench_mealpy(b: Bench) -> None:
         cls = mh.ALGORITHMS[method]
         per_epoch = cls.phases_per_iteration * POP
         epochs = (F1_BUDGET - POP) // per_epoch  # ZOA: 300, the others 600 -> 18 030
-        model_cls = getattr(mealpy, mealpy_name)
+        model_cls = getattr({"zoa": ZOA, "pso": PSO, "gwo": GWO, "woa": WOA}[method], mealpy_name)
         theirs_calls = []
 
         def theirs(model_cls=model_cls, epochs=epochs, calls=theirs_calls):
@@ -458,7 +472,7 @@ def bench_mealpy(b: Bench) -> None:
                   f"mealpy {_version('mealpy')} {mealpy_name}, epoch={epochs}, pop={POP}",
                   ratio, ">= 10x faster", _judge(ratio >= 10), _spread(times["ours"]),
                   f"evaluations used: ours {res.nfev} (vectorized F1), mealpy {calls} objective "
-                  f"calls (its nfe_counter {nfe}; 1 extra is its problem check); ours with a "
+                  f"calls (its own nfe_counter reads {nfe}: it starts at 1); ours with a "
                   f"per-point objective {_fmt(t_scalar)} s ({_fmt(t_theirs / t_scalar)}x); "
                   f"best f ours {res.fun:.3g}; mealpy median of {s.mealpy_repeats}"))
 
@@ -488,9 +502,13 @@ def bench_study(b: Bench) -> None:
             start = time.perf_counter()
             proc = subprocess.run([sys.executable, "-m", "harness", "report",
                                    str(Path(tmp) / "serial")], capture_output=True, text=True)
+            report_s = time.perf_counter() - start
             if proc.returncode == 0:
-                report_note = (f"; `harness report` alone takes {_fmt(time.perf_counter() - start)}"
-                               " s of each (serial in both)")
+                run_speedup = ((timings["serial"] - report_s)
+                               / max(timings["process"] - report_s, 1e-9))
+                report_note = (f"; `python -m harness report` alone takes {_fmt(report_s)} s "
+                               f"(serial in both): without it the speed-up would be about "
+                               f"{_fmt(run_speedup)}x")
     speedup = timings["serial"] / timings["process"]
     target = 0.8 * s.cores
     b.add(Row("study_process", f"paper-table2 ({reduced}) wall time, process x{s.cores} vs serial",
