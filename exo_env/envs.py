@@ -9,9 +9,11 @@
   action is a parameter vector, the reward −J (a contextual bandit over patients).
 
 The physics is :mod:`exo_env.dynamics` (its docstring has the equations); the environments
-only call its kernels on preallocated arrays. Actions in [−1, 1] are mapped onto the parameter
-box log-uniformly by :func:`action_to_params` (inverse :func:`params_to_action`) — use them to
-feed a known parameter vector to an agent or to read a policy's action as parameters.
+call its kernels on preallocated arrays, and two small kernels of their own for the rest of a
+step: mapping the actions, assembling the observation. Actions in [−1, 1] are mapped onto the
+parameter box log-uniformly by :func:`action_to_params` (inverse :func:`params_to_action`) —
+use them to feed a known parameter vector to an agent or to read a policy's action as
+parameters.
 
     >>> import gymnasium as gym
     >>> from exo_env.envs import params_to_action
@@ -32,6 +34,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
+from numba import njit
 
 from . import dynamics as D
 from .model import PackedScenarios, expand_admittance
@@ -94,6 +97,73 @@ _OBS_HIGH = np.array([math.pi, math.pi, 50.0, 50.0, 2 * math.pi, 2 * math.pi,
                       500.0, 500.0, 1.0, 1.0])
 
 
+# --- the compiled per-step kernels -------------------------------------------------------------
+# Mapping the actions and assembling the observation handle a dozen numbers each: done with
+# numpy, the overhead of its many small calls took over twice as long as the physics of the
+# control step. These kernels do each in one compiled call, for one episode or a whole batch.
+#
+# They index the state and the reference table of exo_env.dynamics. numba freezes such
+# constants into its on-disk cache, and invalidates the cache only when the file defining the
+# kernel changes: an edit of dynamics.py would leave kernels here on the old layout. So the
+# indices they read are spelled out here, checked against dynamics' at every import, and the
+# kernels call none of dynamics' kernels (whose code would be frozen the same way).
+_X_QE, _X_VE, _X_DQ, _X_TF = 4, 6, 8, 12  # state: q_e, dq_e, delta q, T_f (2 entries each)
+_R_QD = 0  # reference table: q_d (2 entries)
+_RUNNING = 0  # episode status
+if (_X_QE, _X_VE, _X_DQ, _X_TF, _R_QD, _RUNNING) != (
+        D.X_QE, D.X_VE, D.X_DQ, D.X_TF, D.R_QD, D.RUNNING):
+    raise ImportError("the layout of exo_env.dynamics changed: update the indices above "
+                      "the kernels of exo_env/envs.py")
+
+
+@njit(cache=True)
+def _set_actions_kernel(actions, status, log_lo, log_span, action, log_adm):
+    """Episode i, if running, takes ``actions[i]``, clipped to [−1, 1], into ``action[i]``;
+    the others keep theirs. Then every episode's log parameters, log p as in
+    :func:`action_to_params`, go into ``log_adm[i]`` in the layout of the admittance (hip
+    M_d, B_d, K_d, then the knee's). Returns the first running episode whose action is not
+    finite, having changed nothing, or −1."""
+    n, d = actions.shape
+    for i in range(n):
+        for j in range(d):
+            if status[i] == _RUNNING and not math.isfinite(actions[i, j]):
+                return i
+    for i in range(n):
+        if status[i] == _RUNNING:
+            for j in range(d):
+                action[i, j] = min(max(actions[i, j], -1.0), 1.0)
+        for j in range(6):
+            c = j % d  # d = 3: the same parameters at both joints
+            log_adm[i, j] = log_lo[c] + 0.5 * (action[i, c] + 1.0) * log_span[c]
+    return -1
+
+
+@njit(cache=True)
+def _box(v, high):
+    """v clipped into [−high, high]; NaN becomes −high (as np.fmax, then np.fmin, do)."""
+    if not v >= -high:
+        return -high
+    return min(v, high)
+
+
+@njit(cache=True)
+def _observe_kernel(x, k, slot, tables, phase_rate, action, high, obs):
+    """The observation of every episode i into ``obs[i]`` (float32), clipped into ±``high``:
+    a failed run may end beyond the box, or non-finite."""
+    for i in range(x.shape[0]):
+        xi, ref, o = x[i], tables[slot[i], 2 * k[i]], obs[i]
+        for j in range(2):
+            o[_O_Q + j] = _box(xi[_X_QE + j], high[_O_Q + j])
+            o[_O_V + j] = _box(xi[_X_VE + j], high[_O_V + j])
+            o[_O_R + j] = _box(ref[_R_QD + j] + xi[_X_DQ + j], high[_O_R + j])
+            o[_O_T + j] = _box(xi[_X_TF + j], high[_O_T + j])
+        angle = 2.0 * math.pi * ((k[i] * phase_rate[i]) % 1.0)
+        o[_O_SIN] = _box(math.sin(angle), high[_O_SIN])
+        o[_O_COS] = _box(math.cos(angle), high[_O_COS])
+        for j in range(action.shape[1]):
+            o[_O_P + j] = _box(action[i, j], high[_O_P + j])
+
+
 def _observation_space(dim):
     high = np.concatenate([_OBS_HIGH, np.ones(dim)]).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
@@ -115,10 +185,10 @@ class _Episodes:
     Arrays (one row per episode) are the kernels' own: ``x`` state, ``k`` step counter,
     ``status``, ``acc`` metrics (``acc[:, M_J]`` the fitness so far), ``adm`` the admittance in
     force. ``action`` holds the current parameters normalised to [−1, 1] and ``params`` the same
-    in physical units (d columns). Episode i reads the packed scenario ``sp[slot[i]]``,
-    ``tables[slot[i]]``: a small bank with one slot per distinct scenario in use, so that 1 000
-    episodes of one scenario share one reference table, and sampled patients reuse the slots of
-    the ones they replace.
+    in physical units (a view of the first d columns of ``adm``). Episode i reads the packed
+    scenario ``sp[slot[i]]``, ``tables[slot[i]]``: a small bank with one slot per distinct
+    scenario in use, so that 1 000 episodes of one scenario share one reference table, and
+    sampled patients reuse the slots of the ones they replace.
     """
 
     def __init__(self, n, bounds, weights, control_dt):
@@ -134,8 +204,9 @@ class _Episodes:
         self.acc = np.zeros((n, D.N_METRICS))
         self._log_lo, self._log_span = _log_box(bounds)
         self.action = np.zeros((n, self.dim))
-        self.params = _to_params(self.action, self._log_lo, self._log_span)
-        self.adm = np.ascontiguousarray(expand_admittance(self.params))
+        self.adm = np.ascontiguousarray(
+            expand_admittance(_to_params(self.action, self._log_lo, self._log_span)))
+        self.params = self.adm[:, :self.dim]  # a view: d = 3 shares (M_d, B_d, K_d)
         self._centre = self.params[0].copy()
         self.scenario: list[Scenario | None] = [None] * n
         self.phase_rate = np.zeros(n)  # dt / stride: gait phase per integration step
@@ -146,7 +217,6 @@ class _Episodes:
         self._key: list[Any] = []  # slot -> scenario
         self._users: list[int] = []  # slot -> number of episodes reading it
         self._work = np.empty((6, D.N_STATE))
-        self._obs = np.empty((n, _O_P + self.dim))
         self._high = np.concatenate([_OBS_HIGH, np.ones(self.dim)])
 
     # --- starting episodes ---------------------------------------------------------------------
@@ -176,7 +246,6 @@ class _Episodes:
         self.k[i] = 0
         self.status[i] = D.RUNNING
         self.action[i] = 0.0
-        self.params[i] = self._centre
         self.adm[i] = expand_admittance(self._centre)
 
     def _load(self, scenario) -> int:
@@ -216,51 +285,43 @@ class _Episodes:
         """Set the parameters of the running episodes from their actions (n, d); clipped to
         [−1, 1]. Rows of finished episodes are ignored (they are about to be reset)."""
         a = np.asarray(actions, dtype=float).reshape(self.n, self.dim)
-        if (self.status != D.RUNNING).any():  # finished episodes keep their parameters
-            a = np.where((self.status == D.RUNNING)[:, None], a, self.action)
-        if not np.isfinite(a).all():
-            i = int(np.argwhere(~np.isfinite(a))[0, 0])
+        i = _set_actions_kernel(a, self.status, self._log_lo, self._log_span, self.action,
+                                self.adm)
+        if i >= 0:
             where = f" (env {i})" if self.n > 1 else ""
             raise ValueError(f"action{where} must be finite, got {a[i]!r}")
-        np.minimum(np.maximum(a, -1.0, out=self.action), 1.0, out=self.action)
-        _to_params(self.action, self._log_lo, self._log_span, out=self.params)
-        if self.dim == 3:  # the same (M_d, B_d, K_d) at both joints
-            self.adm[:, :3] = self.params
-            self.adm[:, 3:] = self.params
-        else:
-            self.adm[:] = self.params
+        # the kernel wrote log p of every episode; the exp is numpy's, not the kernel's (libm's,
+        # which can differ in the last bit), so that the parameters are bit for bit those of
+        # action_to_params
+        np.exp(self.adm, out=self.adm)
 
     def advance(self, n_sub=None) -> np.ndarray:
         """Integrate every running episode over one control step (or ``n_sub`` integration
         steps); returns each episode's reward −ΔJ (0 for episodes not running)."""
-        n_sub = self.n_sub if n_sub is None else n_sub
+        if self.n == 1:
+            return np.array([self.advance_one(n_sub)])
         j_before = self.acc[:, D.M_J].copy()
-        if self.n == 1:  # the serial kernel: no thread start-up for a single episode
-            if self.status[0] == D.RUNNING:
-                s = self.slot[0]
-                self.k[0], self.status[0] = D.advance(
-                    self.x[0], self.k[0], n_sub, self.adm[0], self.sp[s], self.tables[s], True,
-                    self.acc[0], _NO_TRACE, self._work)
-        else:
-            D.advance_batch(self.x, self.k, self.status, n_sub, self.adm, self.sp, self.tables,
-                            self.slot, True, self.acc)
+        D.advance_batch(self.x, self.k, self.status, self.n_sub if n_sub is None else n_sub,
+                        self.adm, self.sp, self.tables, self.slot, True, self.acc)
         return j_before - self.acc[:, D.M_J]
+
+    def advance_one(self, n_sub=None) -> float:
+        """:meth:`advance` of the only episode (n = 1), on the serial kernel: no thread
+        start-up for a single episode."""
+        j_before = self.acc[0, D.M_J]
+        if self.status[0] == D.RUNNING:
+            s = self.slot[0]
+            self.k[0], self.status[0] = D.advance(
+                self.x[0], self.k[0], self.n_sub if n_sub is None else n_sub, self.adm[0],
+                self.sp[s], self.tables[s], True, self.acc[0], _NO_TRACE, self._work)
+        return float(j_before - self.acc[0, D.M_J])
 
     def observe(self) -> np.ndarray:
         """The observations (n, 10 + d) as float32, clipped into the observation box."""
-        x, o = self.x, self._obs
-        ref = self.tables[self.slot, 2 * self.k]
-        o[:, _O_Q:_O_Q + 2] = x[:, D.X_QE:D.X_QE + 2]
-        o[:, _O_V:_O_V + 2] = x[:, D.X_VE:D.X_VE + 2]
-        o[:, _O_R:_O_R + 2] = ref[:, D.R_QD:D.R_QD + 2] + x[:, D.X_DQ:D.X_DQ + 2]
-        o[:, _O_T:_O_T + 2] = x[:, D.X_TF:D.X_TF + 2]
-        angle = 2.0 * np.pi * np.mod(self.k * self.phase_rate, 1.0)
-        o[:, _O_SIN] = np.sin(angle)
-        o[:, _O_COS] = np.cos(angle)
-        o[:, _O_P:] = self.action
-        # a failed run may end beyond the box (or non-finite: NaN becomes the lower bound)
-        np.fmin(np.fmax(o, -self._high, out=o), self._high, out=o)
-        return o.astype(np.float32)
+        obs = np.empty((self.n, _O_P + self.dim), np.float32)
+        _observe_kernel(self.x, self.k, self.slot, self.tables, self.phase_rate, self.action,
+                        self._high, obs)
+        return obs
 
     def metrics(self, i) -> dict:
         return metrics_from_accumulators(self.acc[i], int(self.status[i]))
@@ -454,7 +515,7 @@ class ExoAdmittanceEnv(gym.Env):
         if ep.status[0] != D.RUNNING:
             gym.logger.warn("step() called after the episode ended; call reset() first.")
         ep.set_actions(action)
-        reward = float(ep.advance()[0])
+        reward = ep.advance_one()
         status = ep.status[0]
         terminated, truncated = bool(status == D.FAILED), bool(status == D.FINISHED)
         info = {"params": ep.params[0].copy(), "stable": not terminated}
@@ -698,7 +759,7 @@ class ExoAdmittanceTuningEnv(gym.Env):
         ep = self._ep
         ep.start(0, ep.scenario[0])
         ep.set_actions(action)
-        ep.advance(n_sub=ep.scenario[0].n_steps)
+        ep.advance_one(n_sub=ep.scenario[0].n_steps)
         info = ep.metrics(0)
         info["params"] = ep.params[0].copy()
         if self.render_mode == "human":

@@ -57,6 +57,19 @@ def test_action_mapping_is_log_uniform_and_invertible():
         action_to_params([np.nan, 0, 0], bounds)
 
 
+def test_the_environment_maps_actions_exactly_as_action_to_params():
+    env = ExoAdmittanceEnv(per_joint=True)
+    env.reset(seed=0)
+    good = params_to_action(np.tile(SEED_OPTIMUM, 2), env.bounds)
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        a = (good + rng.normal(0, 0.2, 6)).astype(np.float32)
+        a[0] = 1.5  # clipped
+        *_, terminated, truncated, info = env.step(a)
+        assert not (terminated or truncated)
+        np.testing.assert_array_equal(info["params"], action_to_params(a, env.bounds))
+
+
 # --- registration and API checks --------------------------------------------------------------
 def test_make_in_a_fresh_interpreter():
     code = (
@@ -160,6 +173,18 @@ def test_observation_matches_the_rollout():
         if j > 0:
             np.testing.assert_allclose(obs[10:], a, rtol=1e-6)
         obs, *_ = env.step(a)
+
+
+def test_non_finite_states_are_observed_on_the_box():
+    env = ExoAdmittanceEnv()
+    env.reset(seed=0)
+    box = env.observation_space
+    env._ep.x[0] = np.nan  # NaN goes to the lower bound, infinities to their side
+    np.testing.assert_array_equal(env._ep.observe()[0, :8], box.low[:8])
+    env._ep.x[0] = np.inf
+    np.testing.assert_array_equal(env._ep.observe()[0, :8], box.high[:8])
+    env._ep.x[0] = -np.inf
+    np.testing.assert_array_equal(env._ep.observe()[0, :8], box.low[:8])
 
 
 # --- reset, seeding, determinism ----------------------------------------------------------------
