@@ -353,7 +353,8 @@ def _make_renderer(mode, fps):
     return LegRenderer(mode, fps=fps)
 
 
-def _check_common(scenario, weights, control_dt, render_mode, modes):
+def _configure(env, scenario, per_joint, weights, bounds, control_dt, render_mode):
+    """Check and store the arguments the three environments share."""
     if not (isinstance(scenario, str) and scenario == "sample"):
         get_scenario(scenario)  # fail early on an unknown name
     weights = Weights() if weights is None else weights
@@ -362,9 +363,17 @@ def _check_common(scenario, weights, control_dt, render_mode, modes):
     if not (isinstance(control_dt, (int, float)) and math.isfinite(control_dt)
             and control_dt > 0):
         raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
+    modes = env.metadata["render_modes"]
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"render_mode must be None or one of {modes}, got {render_mode!r}")
-    return weights
+    env.weights = weights
+    env.scenario = scenario
+    env.per_joint = bool(per_joint)
+    env.bounds = parameter_box(bounds, env.per_joint)
+    env.names = parameter_names(env.per_joint)
+    env.dim = len(env.names)
+    env.control_dt = float(control_dt)
+    env.render_mode = render_mode
 
 
 class ExoAdmittanceEnv(gym.Env):
@@ -476,15 +485,7 @@ class ExoAdmittanceEnv(gym.Env):
     def __init__(self, scenario="nominal", *, per_joint: bool = False,
                  weights: Weights | None = None, bounds=None, control_dt: float = 0.01,
                  render_mode: str | None = None):
-        self.weights = _check_common(scenario, weights, control_dt, render_mode,
-                                     self.metadata["render_modes"])
-        self.scenario = scenario
-        self.per_joint = bool(per_joint)
-        self.bounds = parameter_box(bounds, self.per_joint)
-        self.names = parameter_names(self.per_joint)
-        self.dim = len(self.names)
-        self.control_dt = float(control_dt)
-        self.render_mode = render_mode
+        _configure(self, scenario, per_joint, weights, bounds, control_dt, render_mode)
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_dt}
         self.action_space = spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
         self.observation_space = _observation_space(self.dim)
@@ -565,16 +566,8 @@ class ExoAdmittanceVectorEnv(VectorEnv):
                  render_mode: str | None = None):
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
-        self.weights = _check_common(scenario, weights, control_dt, render_mode,
-                                     self.metadata["render_modes"])
+        _configure(self, scenario, per_joint, weights, bounds, control_dt, render_mode)
         self.num_envs = int(num_envs)
-        self.scenario = scenario
-        self.per_joint = bool(per_joint)
-        self.bounds = parameter_box(bounds, self.per_joint)
-        self.names = parameter_names(self.per_joint)
-        self.dim = len(self.names)
-        self.control_dt = float(control_dt)
-        self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_dt}
         self.single_action_space = spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
         self.single_observation_space = _observation_space(self.dim)
@@ -723,14 +716,7 @@ class ExoAdmittanceTuningEnv(gym.Env):
 
     def __init__(self, scenario="nominal", *, per_joint: bool = False,
                  weights: Weights | None = None, bounds=None, render_mode: str | None = None):
-        self.weights = _check_common(scenario, weights, 1.0, render_mode,
-                                     self.metadata["render_modes"])
-        self.scenario = scenario
-        self.per_joint = bool(per_joint)
-        self.bounds = parameter_box(bounds, self.per_joint)
-        self.names = parameter_names(self.per_joint)
-        self.dim = len(self.names)
-        self.render_mode = render_mode
+        _configure(self, scenario, per_joint, weights, bounds, 1.0, render_mode)
         self.action_space = spaces.Box(-1.0, 1.0, (self.dim,), np.float32)
         self.observation_space = spaces.Box(self._OBS_LOW, self._OBS_HIGH, dtype=np.float32)
         self._ep = None
