@@ -23,17 +23,22 @@ Figures (``--only`` takes the group names in brackets):
           against mealpy 3's ``Original*`` at the same budget (its epochs set so that its
           schedule matches: ZOA evaluates 2 x pop per epoch, the others pop), each objective
           call counted.
-[study]   ``python -m harness run paper-table2`` reduced to ``--runs 2``, in a temporary folder:
-          ``--executor process --workers <cores>`` against ``--executor serial`` (whole
-          command, report included).
+[study]   ``python -m harness run paper-table2 --runs 10`` (480 runs: all 8 problems x 6
+          methods, a third of the study's 30 runs; ``--study-runs 30`` for the whole study, about
+          twice the bench's time), in a temporary folder: ``--executor process --workers
+          <cores>`` against ``--executor serial``, whole commands (start-up, runs, report). At
+          this size the runs are ~90% of the serial time; the fixed part is measured next to
+          it (``python -m harness report`` alone, and an empty ``run`` with every run stored)
+          and given in the note with the machine's parallel capacity.
 [fresh]   the first evaluation in a fresh process with a warm numba cache (after one warm-up
           process): import + construction + first J, and the process's total wall time.
 [machine] (always) how much parallelism the machine gives right now: ``cores`` pure-Python
           processes at once against one alone; context for the all-core figures.
 
 ``--quick`` (about 30 s) shrinks batches, repeats and the study; its figures are a smoke test,
-not the measurement. Exit status: 0 every target met, 1 a target missed or a figure could not be
-measured (the table says which), 2 a bad flag.
+not the measurement; the full bench takes about 1.5 minutes on 2 cores. Exit status: 0 every
+target met, 1 a target missed or a figure could not be measured (the table says which), 2 a bad
+flag.
 """
 
 from __future__ import annotations
@@ -68,6 +73,7 @@ SEED = 2025
 MEALPY_METHODS = {"zoa": "OriginalZOA", "pso": "OriginalPSO", "gwo": "OriginalGWO",
                   "woa": "OriginalWOA"}
 F1_DIM, F1_BUDGET, POP = 30, 18030, 30
+STUDY, STUDY_RUNS = "paper-table2", 10
 
 
 @dataclass
@@ -85,14 +91,14 @@ class Settings:
     fresh_repeats: int
 
     @classmethod
-    def make(cls, quick: bool, repeats: int | None) -> Settings:
+    def make(cls, quick: bool, repeats: int | None, study_runs: int | None = None) -> Settings:
         cores = _cores()
         if quick:
             return cls(quick, cores, repeats or 3, 128, 1, 2000, 64, 40, 1,
-                       ("--runs", "1", "--problems", "F1", "--methods", "zoa", "pso"),
-                       repeats or 1)
+                       ("--runs", str(study_runs or 1), "--problems", "F1", "--methods", "zoa",
+                        "pso"), repeats or 1)
         return cls(quick, cores, repeats or 5, 512, 3, 10000, 64, 200, 3,
-                   ("--runs", "2"), repeats or 3)
+                   ("--runs", str(study_runs or STUDY_RUNS)), repeats or 3)
 
 
 @dataclass
@@ -477,46 +483,76 @@ def bench_mealpy(b: Bench) -> None:
                   f"best f ours {res.fun:.3g}; mealpy median of {s.mealpy_repeats}"))
 
 
+def _harness(*args: str) -> tuple[float, str]:
+    """Wall time and stdout of ``python -m harness ARGS`` (an error if it fails)."""
+    cmd = [sys.executable, "-m", "harness", *args]
+    start = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True)
+    elapsed = time.perf_counter() - start
+    if proc.returncode != 0:
+        raise RuntimeError(f"{' '.join(cmd[1:])} exited {proc.returncode}: "
+                           f"{(proc.stderr or proc.stdout).strip()[-400:]}")
+    return elapsed, proc.stdout
+
+
+def _planned_runs(study_args: Sequence[str]) -> int:
+    from harness import study as study_mod
+
+    args = list(study_args)
+
+    def value(flag: str) -> list[str] | None:
+        if flag not in args:
+            return None
+        i = args.index(flag) + 1
+        out = []
+        while i < len(args) and not args[i].startswith("--"):
+            out += [v for v in args[i].split(",") if v]
+            i += 1
+        return out
+
+    runs = value("--runs")
+    s = study_mod.override(study_mod.load(STUDY), methods=value("--methods"),
+                           problems=value("--problems"), runs=int(runs[0]) if runs else None)
+    return len(s.problems) * len(s.methods) * s.runs
+
+
 def bench_study(b: Bench) -> None:
     s = b.settings
     extra = [*s.study_args, "--seed", str(SEED), "--no-progress"]
-    reduced = " ".join(s.study_args)
+    what = f"{STUDY} {' '.join(s.study_args)}"
+    n_runs = _planned_runs(s.study_args)
     with tempfile.TemporaryDirectory(prefix="harness-bench-") as tmp:
         timings: dict[str, float] = {}
         reported: dict[str, str] = {}
         for executor in ("serial", "process"):
-            cmd = [sys.executable, "-m", "harness", "run", "paper-table2", *extra,
-                   "--executor", executor, "--out", str(Path(tmp) / executor)]
+            args = ["run", STUDY, *extra, "--executor", executor,
+                    "--out", str(Path(tmp) / executor)]
             if executor == "process":
-                cmd += ["--workers", str(s.cores)]
-            start = time.perf_counter()
-            proc = subprocess.run(cmd, capture_output=True, text=True)
-            timings[executor] = time.perf_counter() - start
-            if proc.returncode != 0:
-                raise RuntimeError(f"{' '.join(cmd[1:])} exited {proc.returncode}: "
-                                   f"{(proc.stderr or proc.stdout).strip()[-400:]}")
-            match = re.search(r"in ([0-9.]+) s", proc.stdout)
+                args += ["--workers", str(s.cores)]
+            timings[executor], out = _harness(*args)
+            match = re.search(r"in ([0-9.]+) s", out)
             reported[executor] = match.group(1) if match else "?"
-        report_note = ""
-        if not s.quick:  # the report is rebuilt serially by both: the Amdahl part
-            start = time.perf_counter()
-            proc = subprocess.run([sys.executable, "-m", "harness", "report",
-                                   str(Path(tmp) / "serial")], capture_output=True, text=True)
-            report_s = time.perf_counter() - start
-            if proc.returncode == 0:
-                run_speedup = ((timings["serial"] - report_s)
-                               / max(timings["process"] - report_s, 1e-9))
-                report_note = (f"; `python -m harness report` alone takes {_fmt(report_s)} s "
-                               f"(serial in both): without it the speed-up would be about "
-                               f"{_fmt(run_speedup)}x")
+        fixed_note = ""
+        if not s.quick:  # the part that does not grow with the runs: start-up and report
+            report_s, _ = _harness("report", str(Path(tmp) / "serial"))
+            stored_s, _ = _harness("run", STUDY, *extra, "--executor", "serial",
+                                   "--out", str(Path(tmp) / "serial"))
+            fixed_note = (f"; fixed costs measured alone: `harness report` {_fmt(report_s)} s, "
+                          f"`harness run` with every run already stored (start-up, plan, "
+                          f"report) {_fmt(stored_s)} s = {100 * stored_s / timings['serial']:.0f}"
+                          f"% of the serial command")
     speedup = timings["serial"] / timings["process"]
     target = 0.8 * s.cores
-    b.add(Row("study_process", f"paper-table2 ({reduced}) wall time, process x{s.cores} vs serial",
+    capacity = next((r.value for r in b.rows if r.id == "machine_parallelism"), None)
+    capacity_note = (f"; the machine's parallel capacity at the start: {_fmt(capacity)}x of "
+                     f"{s.cores} (machine row)" if capacity is not None else "")
+    b.add(Row("study_process", f"{what} wall time, process x{s.cores} vs serial",
               timings["process"], "s", timings["serial"], "--executor serial", speedup,
               f">= {target:g}x (0.8 x {s.cores} cores)", _judge(speedup >= target), "1",
-              f"reduced study: paper-table2 {reduced}; whole `python -m harness run` commands "
-              f"(runner's own time: serial {reported['serial']} s, process "
-              f"{reported['process']} s){report_note}"))
+              f"ran `python -m harness run {what} --seed {SEED}` ({n_runs} runs) into a fresh "
+              f"folder, once per executor, whole commands incl. start-up and report (runner's "
+              f"own time: serial {reported['serial']} s, process {reported['process']} s)"
+              f"{fixed_note}{capacity_note}"))
 
 
 _FRESH = """\
@@ -625,6 +661,9 @@ def build_parser() -> argparse.ArgumentParser:
                              "comma-separated)")
     parser.add_argument("--repeats", type=int, metavar="N",
                         help="repeats of the cheap measurements (default 5; --quick 3)")
+    parser.add_argument("--study-runs", type=int, metavar="N",
+                        help=f"runs per problem x method of the [study] figure (default "
+                             f"{STUDY_RUNS}; 30 is the whole {STUDY} study)")
     return parser
 
 
@@ -645,9 +684,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.repeats is not None and args.repeats < 1:
         print(f"error: --repeats must be at least 1, got {args.repeats}", file=sys.stderr)
         return 2
+    if args.study_runs is not None and args.study_runs < 1:
+        print(f"error: --study-runs must be at least 1, got {args.study_runs}", file=sys.stderr)
+        return 2
 
     started = time.perf_counter()
-    settings = Settings.make(args.quick, args.repeats)
+    settings = Settings.make(args.quick, args.repeats, args.study_runs)
     bench = Bench(settings)
     info = machine(settings)
     print(f"harness bench ({info['mode']}) on {info['cpu']}, {settings.cores} cores",

@@ -14,6 +14,14 @@ started with dask-jobqueue) or to a ``LocalCluster`` on 127.0.0.1 that it starts
 Tasks are submitted as impure (each has its own key: never merged with an equal-looking one),
 with retries; the scheduler re-runs tasks of a worker that died, and results stream back through
 ``as_completed``.
+
+An executor is a context manager: the process pool (or the Dask client and its cluster) lives
+until the ``with`` block ends, so that after the runs :meth:`map_async` can hand other pure
+functions to the same workers -- the runner has the report's figures drawn there
+(:func:`harness.report.build`) while this process computes the statistics. ``map_async`` uses
+workers that are already running and never starts any for this; with none (the serial
+executor, or nothing was run) the functions run here, when their results are asked for. If the
+workers fail, the items are done here too, so a dying pool costs time, never the report.
 """
 
 from __future__ import annotations
@@ -21,7 +29,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import uuid
-from collections.abc import Iterator
+from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
@@ -30,6 +38,8 @@ from harness import worker
 
 EXECUTORS = ("serial", "process", "dask")
 MAX_ATTEMPTS = 3
+
+Collect = Callable[[], list[Any]]
 
 
 def make(name: str, *, workers: int | None = None, scheduler: str | None = None):
@@ -46,7 +56,30 @@ def default_workers() -> int:
     return os.cpu_count() or 1
 
 
-class SerialExecutor:
+def in_process(fn: Callable[[Any], Any], items: Iterable[Any]) -> Collect:
+    """``map_async`` without workers: ``fn`` runs over ``items`` here, when collected."""
+    items = list(items)
+    return lambda: [fn(item) for item in items]
+
+
+class _Executor:
+    description = ""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def close(self) -> None:
+        """Stop the workers (nothing to do for an executor that has none)."""
+
+    def map_async(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Collect:
+        """Start ``fn`` over ``items``; the returned function waits for the results, in order."""
+        return in_process(fn, items)
+
+
+class SerialExecutor(_Executor):
     """Runs in this process, one after the other: simplest to debug, and the reference."""
 
     description = "serial"
@@ -56,41 +89,73 @@ class SerialExecutor:
             yield worker.execute(task)
 
 
-class ProcessExecutor:
-    """A pool of spawned worker processes on this machine."""
+class ProcessExecutor(_Executor):
+    """A pool of spawned worker processes on this machine, kept until :meth:`close`."""
 
     def __init__(self, workers: int | None = None):
         self.workers = workers or default_workers()
         self.description = f"process ({self.workers} workers)"
+        self._pool: ProcessPoolExecutor | None = None
+
+    def _start(self, size: int) -> ProcessPoolExecutor:
+        context = multiprocessing.get_context("spawn")
+        self._pool = ProcessPoolExecutor(size, mp_context=context,
+                                         initializer=worker.init_worker)
+        return self._pool
+
+    def close(self) -> None:
+        pool, self._pool = self._pool, None
+        if pool is not None:
+            pool.shutdown(wait=True, cancel_futures=True)
 
     def run(self, tasks: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
-        context = multiprocessing.get_context("spawn")
         attempts = {id(task): 0 for task in tasks}
         pending = list(tasks)
         while pending:
-            pool = ProcessPoolExecutor(min(self.workers, len(pending)), mp_context=context,
-                                       initializer=worker.init_worker)
-            futures = {pool.submit(worker.execute, task): task for task in pending}
+            if self._pool is None:
+                self._start(min(self.workers, len(pending)))
+            futures = {self._pool.submit(worker.execute, task): task for task in pending}
             pending = []
-            try:
-                for future in as_completed(futures):
-                    task = futures[future]
-                    try:
-                        record = future.result()
-                    except BrokenProcessPool:
-                        attempts[id(task)] += 1
-                        if attempts[id(task)] >= MAX_ATTEMPTS:
-                            yield worker.failed_record(
-                                task, f"worker process died {MAX_ATTEMPTS} times")
-                        else:
-                            pending.append(task)
-                        continue
-                    yield record
-            finally:
-                pool.shutdown(wait=True, cancel_futures=True)
+            broken = False
+            for future in as_completed(futures):
+                task = futures[future]
+                try:
+                    record = future.result()
+                except BrokenProcessPool:
+                    broken = True
+                    attempts[id(task)] += 1
+                    if attempts[id(task)] >= MAX_ATTEMPTS:
+                        yield worker.failed_record(
+                            task, f"worker process died {MAX_ATTEMPTS} times")
+                    else:
+                        pending.append(task)
+                    continue
+                yield record
+            if broken:  # a new pool for the runs to try again
+                self.close()
+
+    def map_async(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Collect:
+        items = list(items)
+        if self._pool is None or not items:
+            return in_process(fn, items)
+        try:
+            futures = [self._pool.submit(fn, item) for item in items]
+        except BrokenProcessPool:
+            return in_process(fn, items)
+
+        def collect() -> list[Any]:
+            results = []
+            for future, item in zip(futures, items):
+                try:
+                    results.append(future.result())
+                except BrokenProcessPool:
+                    results.append(fn(item))
+            return results
+
+        return collect
 
 
-class DaskExecutor:
+class DaskExecutor(_Executor):
     """A Dask cluster: an existing one at ``scheduler``, or a LocalCluster on loopback."""
 
     def __init__(self, workers: int | None = None, scheduler: str | None = None):
@@ -98,36 +163,65 @@ class DaskExecutor:
         self.scheduler = scheduler
         self.description = (f"dask ({scheduler})" if scheduler
                             else f"dask (LocalCluster, {self.workers} workers)")
+        self._client = None
+        self._cluster = None
+
+    def _connect(self):
+        from distributed import Client, LocalCluster
+
+        if self._client is None:
+            if self.scheduler:
+                self._client = Client(self.scheduler)
+            else:
+                self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                             processes=True, host="127.0.0.1",
+                                             dashboard_address=":0",
+                                             env={"NUMBA_NUM_THREADS": "1"})
+                self._client = Client(self._cluster)
+        return self._client
+
+    def close(self) -> None:
+        client, cluster = self._client, self._cluster
+        self._client = self._cluster = None
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
 
     def run(self, tasks: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
-        from distributed import Client, LocalCluster
         from distributed import as_completed as dask_completed
 
-        cluster = None
-        if self.scheduler:
-            client = Client(self.scheduler)
-        else:
-            cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                   host="127.0.0.1", dashboard_address=":0",
-                                   env={"NUMBA_NUM_THREADS": "1"})
-            client = Client(cluster)
-        try:
-            futures = {}
-            for task in tasks:
-                key = f"harness-{task['problem']['name']}-{task['method']}-{task['run']}-" \
-                      f"{uuid.uuid4().hex[:8]}"
-                future = client.submit(worker.execute_in_worker, task, key=key, pure=False,
-                                       retries=MAX_ATTEMPTS - 1)
-                futures[future.key] = (future, task)
-            for future in dask_completed([f for f, _ in futures.values()]):
-                task = futures[future.key][1]
+        client = self._connect()
+        futures = {}
+        for task in tasks:
+            key = f"harness-{task['problem']['name']}-{task['method']}-{task['run']}-" \
+                  f"{uuid.uuid4().hex[:8]}"
+            future = client.submit(worker.execute_in_worker, task, key=key, pure=False,
+                                   retries=MAX_ATTEMPTS - 1)
+            futures[future.key] = (future, task)
+        for future in dask_completed([f for f, _ in futures.values()]):
+            task = futures[future.key][1]
+            try:
+                record = future.result()
+            except Exception as exc:  # e.g. KilledWorker after repeated worker deaths
+                record = worker.failed_record(task, f"{type(exc).__name__}: {exc}")
+            future.release()
+            yield record
+
+    def map_async(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Collect:
+        items = list(items)
+        if self._client is None or not items:
+            return in_process(fn, items)
+        futures = self._client.map(fn, items, pure=False, retries=MAX_ATTEMPTS - 1)
+
+        def collect() -> list[Any]:
+            results = []
+            for future, item in zip(futures, items):
                 try:
-                    record = future.result()
-                except Exception as exc:  # e.g. KilledWorker after repeated worker deaths
-                    record = worker.failed_record(task, f"{type(exc).__name__}: {exc}")
+                    results.append(future.result())
+                except Exception:  # the cluster failed us: do it here (a bug raises again)
+                    results.append(fn(item))
                 future.release()
-                yield record
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            return results
+
+        return collect

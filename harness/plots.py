@@ -6,30 +6,148 @@
 - ``final_values.png``: box plots of the final best values per problem and method.
 - ``critical_difference.png``: the Friedman average ranks with the Nemenyi cliques
   (``scikit_posthocs.critical_difference_diagram``).
+
+A figure is made in two steps, so that any process can draw it: a *job* (:func:`convergence_job`,
+:func:`boxplot_job`) reduces the study's tables to the few arrays the figure shows, as plain
+picklable data; :func:`render` draws a job and returns the PNG bytes. The process that builds the
+report writes the files, whichever process drew them, and the bytes do not depend on that
+process: :func:`render` draws with matplotlib's default style whatever the caller's rcParams.
+
+Drawing is kept cheap on purpose (a report has a figure per problem): fixed margins instead of
+``tight_layout`` (which measures every text several times), titles and axis labels at fixed
+positions, no minor ticks, and powers of ten written with Unicode superscripts rather than
+mathtext (whose parser dominated the drawing time). Only the critical-difference diagram, whose
+labels scikit-posthocs places outside the axes, uses matplotlib's constrained layout.
 """
 
 from __future__ import annotations
 
+import io
 import math
+import os
 import re
+import tempfile
+import warnings
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-import pandas as pd
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+
+if TYPE_CHECKING:  # a worker that only draws never imports pandas
+    import pandas as pd
 
 DPI = 110
+Job = dict[str, Any]
 
-
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), dpi=DPI)
-    FigureCanvasAgg(fig)
-    return fig
+_SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
+_MAX_DECADE_TICKS = 8
 
 
 def safe_name(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name)
+
+
+# --------------------------------------------------------------------------------------------
+# Jobs: the data a figure shows, as plain arrays (cheap to compute, to pickle and to compare)
+
+
+def convergence_job(curves: pd.DataFrame, problem: str, methods: list[str],
+                    f_opt: float) -> Job:
+    """Median and interquartile band of best-so-far per method on one problem."""
+    sel = curves[curves["problem"] == problem]
+    known = not math.isnan(f_opt)
+    offset = f_opt if known else 0.0
+    values = sel["best"].to_numpy(dtype=float) - offset
+    positive = values[(values > 0) & np.isfinite(values)]
+    use_log_y = bool(values.size) and bool((values > 0).all()) and known
+    if known and values.size and not use_log_y:
+        use_log_y = bool((values >= 0).all())  # exact hits of the optimum: symlog below
+    use_log_y = use_log_y and bool(positive.size)  # nothing to put on a log axis otherwise
+    floor = float(positive.min()) if positive.size else 1e-300
+    top = float(positive.max()) if positive.size else 1.0
+    symlog = use_log_y and bool((values == 0).any())  # log is undefined at 0
+
+    all_methods = sel["method"].to_numpy()
+    series = []
+    for method in methods:
+        mask = all_methods == method
+        if not mask.any():
+            continue
+        part = sel[mask]
+        evals = part["evaluations"].to_numpy(dtype=np.int64)
+        runs = part["run"].to_numpy(dtype=np.int64)
+        best = part["best"].to_numpy(dtype=float) - offset
+        grid, row = np.unique(evals, return_inverse=True)
+        _, col = np.unique(runs, return_inverse=True)
+        wide = np.full((grid.size, col.max() + 1), np.nan)
+        wide[row[::-1], col[::-1]] = best[::-1]  # the first value of a duplicate wins
+        with warnings.catch_warnings(), np.errstate(invalid="ignore"):
+            warnings.filterwarnings("ignore", message="All-NaN slice")  # drawn as a gap
+            q25, q50, q75 = np.nanquantile(wide, [0.25, 0.5, 0.75], axis=1)  # inf - inf: NaN
+        series.append({"method": method, "evaluations": grid.astype(float), "q25": q25,
+                       "median": q50, "q75": q75})
+    return {"kind": "convergence", "problem": problem, "methods": list(methods),
+            "series": series, "yscale": ("symlog" if symlog else "log") if use_log_y
+            else "linear", "floor": max(floor, 1e-300), "top": top,
+            "ylabel": "best-so-far - f_opt" if known else "best-so-far"}
+
+
+def boxplot_job(usable: pd.DataFrame, problems: list[str], methods: list[str]) -> Job:
+    """One panel per problem: the final best value of every run, per method."""
+    by_problem = {p: g for p, g in usable.groupby("problem", sort=False)}
+    panels = []
+    for problem in problems:
+        sel = by_problem.get(problem, usable.iloc[:0])
+        names = sel["method"].to_numpy()
+        best = sel["best"].to_numpy(dtype=float)
+        present = [m for m in methods if (names == m).any()]
+        panels.append({"problem": problem, "methods": present,
+                       "data": [best[names == m] for m in present]})
+    return {"kind": "boxplots", "panels": panels}
+
+
+def render(job: Job) -> bytes:
+    """The PNG of a job, drawn with matplotlib's defaults (the same bytes in every process)."""
+    import matplotlib
+
+    drawers = {"convergence": _draw_convergence, "boxplots": _draw_boxplots}
+    with matplotlib.rc_context(matplotlib.rcParamsDefault):
+        return _png(drawers[job["kind"]](job))
+
+
+def critical_difference(ranks: pd.Series, posthoc: pd.DataFrame) -> bytes | None:
+    """The critical-difference diagram's PNG; None when there is no post-hoc matrix to draw."""
+    if posthoc.empty or len(ranks) < 2:
+        return None
+    import matplotlib
+    import scikit_posthocs as sp
+
+    with matplotlib.rc_context(matplotlib.rcParamsDefault):
+        fig = _figure(7.0, 0.6 + 0.32 * len(ranks), layout="constrained")
+        ax = fig.add_subplot()
+        sp.critical_difference_diagram(ranks, posthoc, ax=ax)
+        ax.set_title("average rank over problems (lower is better); "
+                     "bars join methods the Nemenyi test cannot tell apart", fontsize=9)
+        return _png(fig)
+
+
+# --------------------------------------------------------------------------------------------
+# Drawing
+
+
+def _figure(width: float, height: float, layout: str | None = None):
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(width, height), dpi=DPI, layout=layout)
+    FigureCanvasAgg(fig)
+    return fig
+
+
+def _png(fig) -> bytes:
+    buffer = io.BytesIO()
+    fig.savefig(buffer, format="png")
+    return buffer.getvalue()
 
 
 def _colours(methods: list[str]) -> dict[str, tuple]:
@@ -39,86 +157,148 @@ def _colours(methods: list[str]) -> dict[str, tuple]:
     return {m: cmap(i % 10) for i, m in enumerate(methods)}
 
 
-def convergence(curves: pd.DataFrame, problem: str, methods: list[str], f_opt: float,
-                path: Path) -> Path:
-    """Median and interquartile band of best-so-far per method on one problem."""
-    sel = curves[curves["problem"] == problem]
-    offset = 0.0 if math.isnan(f_opt) else f_opt
-    values = sel["best"].astype(float) - offset
-    use_log_y = bool(len(values)) and bool((values > 0).all()) and not math.isnan(f_opt)
-    if not math.isnan(f_opt) and bool(len(values)) and not use_log_y:
-        use_log_y = bool((values >= 0).all())  # exact hits of the optimum: symlog below
-    fig = _figure(6.4, 4.2)
+def _power_of_ten(value: float, _pos=None) -> str:
+    """10⁻¹⁵ for 1e-15 (Unicode superscripts: no mathtext to parse), 0 for 0."""
+    if value == 0:
+        return "0"
+    exponent = math.log10(abs(value))
+    if abs(exponent - round(exponent)) > 1e-9:
+        return ""
+    text = "10" + str(int(round(exponent))).translate(_SUPERSCRIPT)
+    return "−" + text if value < 0 else text
+
+
+def _decades(low: float, high: float, limit: int = _MAX_DECADE_TICKS) -> list[float]:
+    """Powers of ten from ``low`` to ``high``, every k-th so that at most ``limit`` remain."""
+    first, last = math.floor(math.log10(low)), math.ceil(math.log10(high))
+    stride = max(1, math.ceil((last - first + 1) / limit))
+    return [10.0 ** e for e in range(last, first - 1, -stride)][::-1]
+
+
+def _log_axis(axis, ticks: list[float] | None = None) -> None:
+    from matplotlib.ticker import FixedLocator, FuncFormatter, LogLocator, NullLocator
+
+    axis.set_major_locator(FixedLocator(ticks) if ticks is not None
+                           else LogLocator(base=10, numticks=_MAX_DECADE_TICKS + 1))
+    axis.set_minor_locator(NullLocator())
+    axis.set_major_formatter(FuncFormatter(_power_of_ten))
+
+
+def _fixed_labels(fig, ax, left: float, bottom: float) -> None:
+    """Axis labels at fixed distances (inches) from the figure's edge: no text measuring."""
+    from matplotlib.transforms import blended_transform_factory
+
+    ax.xaxis.set_label_coords(0.5, bottom, transform=blended_transform_factory(
+        ax.transAxes, fig.dpi_scale_trans))
+    ax.yaxis.set_label_coords(left, 0.5, transform=blended_transform_factory(
+        fig.dpi_scale_trans, ax.transAxes))
+
+
+def _draw_convergence(job: Job):
+    width, height = 6.4, 4.2
+    fig = _figure(width, height)
+    fig.subplots_adjust(left=0.95 / width, right=1 - 0.2 / width, bottom=0.55 / height,
+                        top=1 - 0.4 / height)
     ax = fig.add_subplot()
-    colours = _colours(methods)
-    for method in methods:
-        part = sel[sel["method"] == method]
-        if part.empty:
-            continue
-        wide = part.pivot_table(index="evaluations", columns="run", values="best",
-                                aggfunc="first").astype(float) - offset
-        q = wide.quantile([0.25, 0.5, 0.75], axis=1).T
-        ax.plot(q.index, q[0.5], label=method, color=colours[method], lw=1.6)
-        ax.fill_between(q.index, q[0.25], q[0.75], color=colours[method], alpha=0.18, lw=0)
-    ax.set_xscale("log")
-    if use_log_y:
-        positive = values[values > 0]
-        floor = float(positive.min()) if len(positive) else 1e-300
-        if (values == 0).any():  # some runs hit the optimum exactly: log is undefined at 0
-            ax.set_yscale("symlog", linthresh=max(floor, 1e-300))
-            ax.set_ylim(bottom=0)  # values are >= 0: no negative half
-        else:
-            ax.set_yscale("log")
+    colours = _colours(job["methods"])
+    for s in job["series"]:
+        colour = colours[s["method"]]
+        ax.plot(s["evaluations"], s["median"], label=s["method"], color=colour, lw=1.6)
+        ax.fill_between(s["evaluations"], s["q25"], s["q75"], color=colour, alpha=0.18, lw=0)
+    finite = any(np.isfinite(s["median"]).any() for s in job["series"])
+    if finite:  # a log axis needs a data range (runs whose values are all inf have none)
+        ax.set_xscale("log")
+        _log_axis(ax.xaxis)
+    if job["yscale"] == "symlog":
+        ax.set_yscale("symlog", linthresh=job["floor"])
+        ax.set_ylim(bottom=0)  # values are >= 0: no negative half
+        _log_axis(ax.yaxis, [0.0, *_decades(job["floor"], job["top"])])
+    elif job["yscale"] == "log":
+        ax.set_yscale("log")
+        _log_axis(ax.yaxis)
     ax.set_xlabel("evaluations")
-    ax.set_ylabel("best-so-far - f_opt" if not math.isnan(f_opt) else "best-so-far")
-    ax.set_title(f"{problem}: median and interquartile range over runs")
+    ax.set_ylabel(job["ylabel"])
+    _fixed_labels(fig, ax, left=0.22, bottom=0.16)
+    ax.set_title(f"{job['problem']}: median and interquartile range over runs", y=1.0, pad=6)
     ax.grid(True, which="major", alpha=0.3)
-    if ax.lines:
+    if job["series"]:
         ax.legend(fontsize=8, ncol=2)
-    else:
-        ax.text(0.5, 0.5, "no usable runs", ha="center", va="center", transform=ax.transAxes)
-    fig.tight_layout()
-    fig.savefig(path)
-    return path
+    if not finite:
+        ax.text(0.5, 0.5, "no finite values" if job["series"] else "no usable runs",
+                ha="center", va="center", transform=ax.transAxes)
+    return fig
 
 
-def final_boxplots(usable: pd.DataFrame, problems: list[str], methods: list[str],
-                   path: Path) -> Path:
-    """One panel per problem: the final best value of every run, per method."""
-    n = max(1, len(problems))
+def _draw_boxplots(job: Job):
+    panels = job["panels"]
+    n = max(1, len(panels))
     cols = min(3, n)
     rows = math.ceil(n / cols)
-    fig = _figure(4.2 * cols, 3.2 * rows)
-    for i, problem in enumerate(problems):
+    cell_w, cell_h = 4.2, 3.2
+    pad_left, pad_bottom, pad_top, pad_right = 0.75, 0.6, 0.3, 0.1  # inches, per panel
+    width, height = cell_w * cols, cell_h * rows + 0.35  # + the suptitle
+    fig = _figure(width, height)
+    fig.subplots_adjust(left=pad_left / width, right=1 - pad_right / width,
+                        bottom=pad_bottom / height, top=1 - (0.35 + pad_top) / height,
+                        wspace=(pad_left + pad_right) / (cell_w - pad_left - pad_right),
+                        hspace=(pad_bottom + pad_top) / (cell_h - pad_bottom - pad_top))
+    for i, panel in enumerate(panels):
         ax = fig.add_subplot(rows, cols, i + 1)
-        sel = usable[usable["problem"] == problem]
-        present = [m for m in methods if (sel["method"] == m).any()]
-        data = [sel.loc[sel["method"] == m, "best"].astype(float).to_numpy() for m in present]
+        data = panel["data"]
         if data:
-            ax.boxplot(data, tick_labels=present, showfliers=True)
             flat = np.concatenate(data)
             if (flat > 0).all() and flat.max() / max(flat.min(), 1e-300) > 1e3:
                 ax.set_yscale("log")
-        ax.set_title(problem, fontsize=10)
+                _log_axis(ax.yaxis)
+            _boxes(ax, data)
+            ax.set_xticks(range(1, len(data) + 1), panel["methods"])
+            ax.set_xlim(0.5, len(data) + 0.5)
+        ax.xaxis.set_label_coords(0.5, 0.0)  # no axis labels: nothing to measure for them
+        ax.yaxis.set_label_coords(0.0, 0.5)
+        ax.set_title(panel["problem"], fontsize=10, y=1.0, pad=4)
         ax.tick_params(axis="x", labelrotation=45, labelsize=8)
         ax.tick_params(axis="y", labelsize=8)
-    fig.suptitle("final best values (one point per run)")
-    fig.tight_layout()
-    fig.savefig(path)
-    return path
+    fig.suptitle("final best values (one point per run)", y=1 - 0.08 / height, va="top")
+    return fig
 
 
-def critical_difference(ranks: pd.Series, posthoc: pd.DataFrame, path: Path) -> Path | None:
-    """The critical-difference diagram; None when there is no post-hoc matrix to draw."""
-    if posthoc.empty or len(ranks) < 2:
-        return None
-    import scikit_posthocs as sp
+def _boxes(ax, data: list[np.ndarray]) -> None:
+    """Box plots as matplotlib draws them (``cbook.boxplot_stats``: quartile box, median,
+    whiskers to the last point within 1.5 IQR, fliers beyond), in four artists per panel
+    rather than seven per box."""
+    from matplotlib import cbook
+    from matplotlib.collections import LineCollection
 
-    fig = _figure(7.0, 0.6 + 0.32 * len(ranks))
-    ax = fig.add_subplot()
-    sp.critical_difference_diagram(ranks, posthoc, ax=ax)
-    ax.set_title("average rank over problems (lower is better); "
-                 "bars join methods the Nemenyi test cannot tell apart", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path)
+    boxes, medians, whiskers, fliers_x, fliers_y = [], [], [], [], []
+    with np.errstate(invalid="ignore"):  # an inf value: inf - inf in the quartiles
+        statistics = cbook.boxplot_stats(data)
+    for x, st in enumerate(statistics, start=1):
+        lo, hi, box, cap = x - 0.25, x + 0.25, (st["q1"], st["q3"]), (x - 0.125, x + 0.125)
+        boxes.append([(lo, box[0]), (hi, box[0]), (hi, box[1]), (lo, box[1]), (lo, box[0])])
+        medians.append([(lo, st["med"]), (hi, st["med"])])
+        whiskers += [[(x, box[0]), (x, st["whislo"])], [(x, box[1]), (x, st["whishi"])],
+                     [(cap[0], st["whislo"]), (cap[1], st["whislo"])],
+                     [(cap[0], st["whishi"]), (cap[1], st["whishi"])]]
+        fliers_x += [x] * len(st["fliers"])
+        fliers_y += list(st["fliers"])
+    ax.add_collection(LineCollection(boxes + whiskers, colors="black", linewidths=1.0))
+    ax.add_collection(LineCollection(medians, colors="C1", linewidths=1.0))
+    if fliers_x:
+        ax.plot(fliers_x, fliers_y, linestyle="none", marker="o", markerfacecolor="none",
+                markeredgecolor="black", markersize=6)
+    ax.autoscale_view()
+
+
+def write(path: Path, png: bytes) -> Path:
+    """Write a rendered figure atomically: a reader sees the old PNG or the new one, never half."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(png)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
     return path

@@ -3,6 +3,10 @@
 ``python -m harness report DIR`` and the end of ``harness run`` both call :func:`build`; nothing
 here depends on the process that ran the study, so a report can be rebuilt (or re-styled) at any
 time from ``runs.jsonl`` (or, failing that, ``runs.csv`` and ``curves.csv``).
+
+The figures are drawn from plain-data jobs (:mod:`harness.plots`) handed to ``map_async``: the
+runner passes its executor's, so that the worker processes draw the figures while this process
+computes the statistics; alone, they are drawn here. The files are the same either way.
 """
 
 from __future__ import annotations
@@ -20,8 +24,15 @@ class ReportError(RuntimeError):
     """The stored runs cannot be compared fairly (e.g. two budgets on one problem)."""
 
 
-def build(folder: str | Path) -> Path:
-    """Write summary.csv, tests.csv, leaderboard.csv, figures/ and report.md into ``folder``."""
+def build(folder: str | Path, map_async=None) -> Path:
+    """Write summary.csv, tests.csv, leaderboard.csv, figures/ and report.md into ``folder``.
+
+    ``map_async(fn, items)`` starts ``fn`` over ``items`` (elsewhere, say) and returns a function
+    that waits for the results in order (:meth:`harness.executors.ProcessExecutor.map_async`);
+    by default the figures are drawn in this process.
+    """
+    from harness.executors import in_process
+
     folder = Path(folder)
     runs, curves = read_runs(folder)
     settings = Store(folder).read_settings()
@@ -35,6 +46,16 @@ def build(folder: str | Path) -> Path:
         reference = "izoa" if "izoa" in methods else methods[0]
 
     usable, failed, refused = stats.split_runs(runs)
+    figures = folder / "figures"
+    figures.mkdir(exist_ok=True)
+    f_opt = {p: _first_float(runs.loc[runs["problem"] == p, "f_opt"]) for p in problems}
+    good_curves = curves[_usable_rows(curves, usable)]
+    convergence = {p: figures / f"convergence_{plots.safe_name(p)}.png" for p in problems}
+    boxes = figures / "final_values.png"
+    jobs = [plots.convergence_job(good_curves, p, methods, f_opt[p]) for p in problems]
+    jobs.append(plots.boxplot_job(usable, problems, methods))
+    drawn = (map_async or in_process)(plots.render, jobs)  # drawn meanwhile, with workers
+
     summary = stats.summary(usable, runs)
     summary = _sort(summary, problems, methods)
     pairs = _sort(stats.pairwise(usable, reference), problems, methods)
@@ -52,28 +73,29 @@ def build(folder: str | Path) -> Path:
     atomic_write_csv(folder / "tests.csv", stats.tests_table(pairs, wtl, fried, reference))
     atomic_write_csv(folder / "leaderboard.csv", board)
 
-    figures = folder / "figures"
-    figures.mkdir(exist_ok=True)
-    f_opt = {p: _first_float(runs.loc[runs["problem"] == p, "f_opt"]) for p in problems}
-    usable_keys = set(zip(usable["problem"], usable["method"], usable["run"].astype(int)))
-    curve_keys = zip(curves["problem"], curves["method"], curves["run"].astype(int))
-    good_curves = curves[[k in usable_keys for k in curve_keys]]
-    convergence = {p: plots.convergence(good_curves, p, methods, f_opt[p],
-                                        figures / f"convergence_{plots.safe_name(p)}.png")
-                   for p in problems}
-    boxes = plots.final_boxplots(usable, problems, methods, figures / "final_values.png")
-    cd = plots.critical_difference(fried["ranks"], fried["posthoc"],
-                                   figures / "critical_difference.png")
-
     table2 = None
     if settings.get("seed_table2"):
         table2 = seed_table2(summary, methods)
         atomic_write_csv(folder / "paper_table2.csv", table2)
 
+    cd_png = plots.critical_difference(fried["ranks"], fried["posthoc"])
+    cd = plots.write(figures / "critical_difference.png", cd_png) if cd_png else None
+    for path, png in zip([*convergence.values(), boxes], drawn()):
+        plots.write(path, png)
+
     text = _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried,
                      board, reference, methods, problems, convergence, boxes, cd, table2)
     atomic_write_text(folder / "report.md", text)
     return folder / "report.md"
+
+
+def _usable_rows(curves: pd.DataFrame, usable: pd.DataFrame):
+    """Which rows of ``curves`` belong to a usable run (a boolean array)."""
+    keys = pd.MultiIndex.from_arrays([usable["problem"], usable["method"],
+                                      usable["run"].astype(int)])
+    rows = pd.MultiIndex.from_arrays([curves["problem"], curves["method"],
+                                      curves["run"].astype(int)])
+    return rows.isin(keys)
 
 
 # --------------------------------------------------------------------------------------------

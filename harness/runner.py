@@ -8,7 +8,9 @@ The order of operations is what keeps a study honest:
    another budget or definition, is a :class:`ConfigChanged` error (``--fresh`` starts over);
 3. stored runs whose configuration matches are skipped (failed ones are tried again);
 4. the rest go to the executor; each record is appended to the store as it arrives;
-5. the tables, figures and report are rebuilt from the store (:func:`harness.report.build`).
+5. the tables, figures and report are rebuilt from the store (:func:`harness.report.build`),
+   the figures drawn by the executor's workers (when it has any) while this process computes
+   the statistics; what is drawn, and so every file written, does not depend on the executor.
 """
 
 from __future__ import annotations
@@ -100,7 +102,7 @@ def run_study(study: Study, out: str | Path, *, executor: str = "process",
         store.clear()
     store.folder.mkdir(parents=True, exist_ok=True)
     store.write_settings({**study.settings(), "executor": runner.description})
-    records = store.load()
+    records = dict(stored)  # what the log holds (nothing has been appended since it was read)
     failed = 0
     bar = _progress_bar(len(tasks), len(tasks) - len(pending), study.name, progress)
     best: dict[str, float] = {}
@@ -108,29 +110,30 @@ def run_study(study: Study, out: str | Path, *, executor: str = "process",
         if rec.get("status") == "ok":
             _note_best(best, rec)
     last_tables = time.monotonic()
-    try:
-        with store.open_for_append() as log:
-            if pending:
-                for record in runner.run(pending):
-                    log.append(record)
-                    records[key_of(record)] = record
-                    if record["status"] == "ok":
-                        _note_best(best, record)
-                    else:
-                        failed += 1
-                        bar.write(f"run failed: {key_of(record)}: {record['error']}")
-                    bar.update(1)
-                    bar.set_postfix_str(_postfix(best, failed), refresh=False)
-                    if time.monotonic() - last_tables > TABLE_REFRESH_S:
-                        store.write_tables(records.values())
-                        last_tables = time.monotonic()
-    finally:
-        bar.close()
-        store.write_tables(records.values())
-    if build_report:
-        from harness import report
+    with runner:  # its workers stay up until the report's figures are drawn
+        try:
+            with store.open_for_append() as log:
+                if pending:
+                    for record in runner.run(pending):
+                        log.append(record)
+                        records[key_of(record)] = record
+                        if record["status"] == "ok":
+                            _note_best(best, record)
+                        else:
+                            failed += 1
+                            bar.write(f"run failed: {key_of(record)}: {record['error']}")
+                        bar.update(1)
+                        bar.set_postfix_str(_postfix(best, failed), refresh=False)
+                        if time.monotonic() - last_tables > TABLE_REFRESH_S:
+                            store.write_tables(records.values())
+                            last_tables = time.monotonic()
+        finally:
+            bar.close()
+            store.write_tables(records.values())
+        if build_report:
+            from harness import report
 
-        report.build(store.folder)
+            report.build(store.folder, map_async=runner.map_async)
     return Outcome(len(tasks), len(tasks) - len(pending), len(pending), failed,
                    time.perf_counter() - started, store.folder)
 

@@ -22,6 +22,8 @@ Definitions (also printed in report.md):
 
 from __future__ import annotations
 
+import contextlib
+import gc
 import math
 
 import numpy as np
@@ -39,28 +41,35 @@ def split_runs(runs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataF
 
 def summary(usable: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     rows = []
-    groups = runs.groupby(["problem", "method"], sort=False)
-    for (problem, method), everything in groups:
-        sel = usable[(usable["problem"] == problem) & (usable["method"] == method)]
-        best = sel["best"].astype(float).to_numpy()
-        target = _first(everything["target"])
+    positions = usable.groupby(["problem", "method"], sort=False).indices
+    none = np.empty(0, dtype=np.intp)
+    u_best = usable["best"].to_numpy(dtype=float)
+    u_hit = usable["evals_to_target"].to_numpy(dtype=float)
+    u_budget = usable["budget"].to_numpy(dtype=float)
+    r_ok = (runs["status"] == "ok").to_numpy()
+    r_target = runs["target"].to_numpy(dtype=float)
+    r_budget = runs["budget"].to_numpy(dtype=float)
+    for (problem, method), where in runs.groupby(["problem", "method"], sort=False).indices.items():
+        sel = positions.get((problem, method), none)
+        best = u_best[sel]
+        failed = int((~r_ok[where]).sum())
+        target = _first_value(r_target[where])
         row = {
-            "problem": problem, "method": method, "runs": len(sel),
-            "failed": int((everything["status"] != "ok").sum()),
-            "refused": int(len(everything) - len(sel) - (everything["status"] != "ok").sum()),
-            "budget": _first(everything["budget"]),
+            "problem": problem, "method": method, "runs": len(sel), "failed": failed,
+            "refused": int(len(where) - len(sel) - failed),
+            "budget": _first_value(r_budget[where]),
             "mean": _stat(np.mean, best), "std": _stat(lambda b: np.std(b, ddof=1), best, 2),
             "best": _stat(np.min, best), "median": _stat(np.median, best),
             "worst": _stat(np.max, best), "target": target,
             "success_rate": math.nan, "mean_evals_to_target": math.nan, "ert": math.nan,
         }
         if not math.isnan(target) and len(sel):
-            hit = sel["evals_to_target"].astype(float)
-            success = hit.notna() & (best <= target)
+            hit = u_hit[sel]
+            success = ~np.isnan(hit) & (best <= target)
             row["success_rate"] = float(success.mean())
-            if success.any():
+            if success.any():  # evaluation counts: integer sums, exact in any order
                 row["mean_evals_to_target"] = float(hit[success].mean())
-                spent = np.where(success, hit, sel["budget"].astype(float)).sum()
+                spent = np.where(success, hit, u_budget[sel]).sum()
                 row["ert"] = float(spent / success.sum())
         rows.append(row)
     return pd.DataFrame(rows)
@@ -76,35 +85,89 @@ def vargha_delaney(method: np.ndarray, reference: np.ndarray) -> float:
 
 def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.DataFrame:
     """Each method against the reference on each problem (rank-sum, Holm, A12, mark)."""
-    from scipy.stats import mannwhitneyu
     from statsmodels.stats.multitest import multipletests
 
-    rows = []
+    rows, samples = [], []
     for problem, sel in usable.groupby("problem", sort=False):
         ref = sel.loc[sel["method"] == reference, "best"].astype(float).to_numpy()
         for method, group in sel.groupby("method", sort=False):
             if method == reference:
                 continue
             values = group["best"].astype(float).to_numpy()
-            p = a12 = math.nan
-            if len(values) >= 2 and len(ref) >= 2:
-                if np.all(values == values[0]) and np.all(ref == values[0]):
-                    p = 1.0  # identical samples: nothing to test
-                else:
-                    p = float(mannwhitneyu(values, ref, alternative="two-sided").pvalue)
-                a12 = vargha_delaney(values, ref)
+            samples.append((values, ref))
             rows.append({"problem": problem, "method": method, "reference": reference,
-                         "n": len(values), "n_reference": len(ref), "p_value": p, "a12": a12})
-    table = pd.DataFrame(rows, columns=["problem", "method", "reference", "n", "n_reference",
-                                        "p_value", "a12"])
+                         "n": len(values), "n_reference": len(ref)})
+    p_values, a12 = rank_sum_tests(samples)
+    table = pd.DataFrame(rows, columns=["problem", "method", "reference", "n", "n_reference"])
+    table["p_value"], table["a12"] = p_values, a12
     table["p_holm"] = math.nan
-    for _method, idx in table.groupby("method", sort=False).groups.items():
-        p = table.loc[idx, "p_value"]
-        valid = p.notna()
-        if valid.any():
-            table.loc[p[valid].index, "p_holm"] = multipletests(p[valid], method="holm")[1]
+    with _cheap_gc_collect():
+        for _method, idx in table.groupby("method", sort=False).groups.items():
+            p = table.loc[idx, "p_value"]
+            valid = p.notna()
+            if valid.any():
+                table.loc[p[valid].index, "p_holm"] = multipletests(p[valid], method="holm")[1]
     table["mark"] = [_mark(p, a, alpha) for p, a in zip(table["p_holm"], table["a12"])]
     return table
+
+
+def rank_sum_tests(samples: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
+    """Two-sided Wilcoxon rank-sum p-values and A12 of each (method, reference) sample pair.
+
+    The same numbers as one ``scipy.stats.mannwhitneyu(method, reference)`` call per pair
+    (and :func:`vargha_delaney`), computed with one vectorised call per batch of pairs that have
+    the same sizes and the same method: scipy's ``method="auto"`` picks "exact" or
+    "asymptotic" from the ties of the *whole* array it is given, so each pair's choice is made
+    here, per pair, by the same rule, and passed explicitly. NaN (fewer than two values on
+    either side) where a pair cannot be tested; p = 1 where both samples hold one same value.
+    """
+    from scipy.stats import mannwhitneyu
+
+    p_values = np.full(len(samples), math.nan)
+    a12 = np.full(len(samples), math.nan)
+    batches: dict[tuple[int, int, str], list[int]] = {}
+    for i, (values, ref) in enumerate(samples):
+        n, m = len(values), len(ref)
+        if n < 2 or m < 2:
+            continue
+        both = np.concatenate([values, ref])
+        if np.isnan(both).any():  # scipy's own NaN handling, pair by pair
+            result = mannwhitneyu(values, ref, alternative="two-sided")
+            p_values[i], a12[i] = float(result.pvalue), vargha_delaney(values, ref)
+            continue
+        ties = np.unique(both).size < both.size
+        method = "asymptotic" if (n > 8 and m > 8) or ties else "exact"
+        batches.setdefault((n, m, method), []).append(i)
+    for (n, m, method), index in batches.items():
+        x = np.vstack([samples[i][0] for i in index])
+        y = np.vstack([samples[i][1] for i in index])
+        result = mannwhitneyu(x, y, alternative="two-sided", axis=1, method=method)
+        p_values[index] = result.pvalue
+        # A12 = U(reference, method) / (n m), and U(reference, method) = n m - U(method, reference)
+        a12[index] = (n * m - result.statistic) / (n * m)
+        identical = np.all(x == x[:, :1], axis=1) & np.all(y == x[:, :1], axis=1)
+        p_values[np.asarray(index)[identical]] = 1.0  # identical samples: nothing to test
+    return p_values, a12
+
+
+@contextlib.contextmanager
+def _cheap_gc_collect():
+    """Keep statsmodels' ``gc.collect()`` (one per Holm correction) cheap.
+
+    ``multipletests(method="holm")`` runs a full garbage collection every call, which costs
+    tens of milliseconds once pandas, scipy and matplotlib are loaded. Freezing the objects that
+    exist now (``gc.freeze``) leaves that collection only the few objects made since; they are
+    unfrozen afterwards, so nothing escapes later collections. Left alone if something else has
+    frozen objects already.
+    """
+    if gc.get_freeze_count():
+        yield
+        return
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
 
 
 def _mark(p_holm: float, a12: float, alpha: float) -> str:
@@ -146,7 +209,7 @@ def friedman(usable: pd.DataFrame, methods: list[str] | None = None) -> dict:
     if matrix.shape[1] < 2 or matrix.shape[0] < 1:
         out["note"] = "fewer than two methods with usable runs on a common problem"
         return out
-    ranks = np.vstack([rankdata(row) for row in matrix.to_numpy()])
+    ranks = rankdata(matrix.to_numpy(), axis=1)
     out["ranks"] = pd.Series(ranks.mean(axis=0), index=matrix.columns).sort_values()
     if matrix.shape[1] < 3 or matrix.shape[0] < 2:
         out["note"] = "the Friedman test needs at least three methods and two problems"
@@ -224,6 +287,7 @@ def _stat(fn, values: np.ndarray, minimum: int = 1) -> float:
     return float(fn(values)) if len(values) >= minimum else math.nan
 
 
-def _first(series: pd.Series) -> float:
-    values = series.dropna()
-    return float(values.iloc[0]) if len(values) else math.nan
+def _first_value(values: np.ndarray) -> float:
+    """The first value that is not NaN (NaN if none)."""
+    present = values[~np.isnan(values)]
+    return float(present[0]) if present.size else math.nan

@@ -46,7 +46,19 @@ def test_bad_flags_exit_2(capsys):
     assert bench.main(["--only", "nonsense"]) == 2
     assert "valid choices" in capsys.readouterr().err
     assert bench.main(["--repeats", "0"]) == 2
+    assert bench.main(["--study-runs", "0"]) == 2
+    assert "--study-runs" in capsys.readouterr().err
     assert cli.main(["bench", "--no-such-flag"]) == 2
+
+
+def test_the_study_figure_is_the_paper_study_at_a_representative_size():
+    settings = bench.Settings.make(quick=False, repeats=None)
+    assert settings.study_args == ("--runs", str(bench.STUDY_RUNS)) and bench.STUDY_RUNS >= 6
+    assert bench._planned_runs(settings.study_args) == 8 * 6 * bench.STUDY_RUNS
+    whole = bench.Settings.make(quick=False, repeats=None, study_runs=30)
+    assert bench._planned_runs(whole.study_args) == 8 * 6 * 30
+    quick = bench.Settings.make(quick=True, repeats=None)
+    assert bench._planned_runs(quick.study_args) == 2
 
 
 def test_table_formats_missing_values():

@@ -283,6 +283,53 @@ def test_serial_process_and_dask_executors_store_identical_results(tmp_path, das
     assert_same_results(tmp_path / "serial", tmp_path / "dask")
 
 
+def report_files(folder: Path) -> dict[str, bytes]:
+    """Every file the report writes, report.md without its one executor-dependent line."""
+    names = ["summary.csv", "tests.csv", "leaderboard.csv", "paper_table2.csv", "report.md"]
+    files = {name: (folder / name).read_bytes() for name in names if (folder / name).exists()}
+    files["report.md"] = b"\n".join(line for line in files["report.md"].splitlines()
+                                    if not line.startswith(b"| executor of the last run |"))
+    files.update({f"figures/{p.name}": p.read_bytes() for p in (folder / "figures").iterdir()})
+    return files
+
+
+def test_the_report_is_identical_whichever_executor_drew_its_figures(tmp_path, dask_cluster):
+    path = write_study(tmp_path, "r", SMALL + "seed_table2 = true\n")
+    for name, kwargs in (("serial", {}), ("process", {"workers": 2}),
+                         ("dask", {"scheduler": dask_cluster.scheduler_address})):
+        runner.run_study(study.load(str(path)), tmp_path / name, executor=name, progress=False,
+                         **kwargs)
+    serial = report_files(tmp_path / "serial")
+    assert {"figures/convergence_F1.png", "figures/convergence_F8.png",
+            "figures/final_values.png", "figures/critical_difference.png"} <= set(serial)
+    assert all(png.startswith(b"\x89PNG") for name, png in serial.items()
+               if name.endswith(".png"))
+    for name in ("process", "dask"):
+        other = report_files(tmp_path / name)
+        assert sorted(other) == sorted(serial)
+        for file, content in serial.items():
+            assert other[file] == content, (name, file)
+
+
+def test_map_async_uses_the_running_workers_and_falls_back_to_this_process(tmp_path):
+    import operator
+
+    s = study.from_dict({"methods": ["random"], "problems": ["F8"], "runs": 2, "budget": 60},
+                        name="m")
+    me = os.getpid()
+    with executors.make("process", workers=2) as ex:
+        assert ex.map_async(operator.call, [os.getpid] * 2)() == [me] * 2  # no pool: here
+        records = list(ex.run(s.tasks()))
+        assert [r["status"] for r in records] == ["ok", "ok"]
+        pids = ex.map_async(operator.call, [os.getpid] * 4)()
+        assert len(pids) == 4 and me not in pids  # the pool that ran the runs
+        ex._pool.submit(os._exit, 1)  # a worker dies: the pool is broken
+        time.sleep(0.5)
+        assert ex.map_async(operator.call, [os.getpid] * 2)() == [me] * 2
+    with executors.make("serial") as ex:
+        assert ex.map_async(operator.call, [os.getpid])() == [me]
+
+
 def test_dask_local_cluster_without_an_address(tmp_path):
     pytest.importorskip("distributed")
     path = write_study(tmp_path, "s", SMALL.replace("runs = 3", "runs = 1"))
@@ -595,6 +642,32 @@ def test_pairwise_statistics_against_scipy_and_statsmodels():
     assert np.allclose(table["p_holm"], multipletests(raw, method="holm")[1])
     wtl = stats.win_tie_loss(table.reset_index())
     assert wtl.iloc[0][["wins", "ties", "losses"]].tolist() == [1, 1, 1]
+
+
+def test_batched_rank_sum_tests_equal_one_scipy_call_per_pair():
+    from scipy.stats import mannwhitneyu
+
+    rng = np.random.default_rng(5)
+    samples = []
+    for n, m in ((2, 2), (3, 5), (5, 3), (8, 8), (9, 12), (30, 30), (1, 4), (4, 1)):
+        for kind in ("distinct", "ties", "identical", "inf"):
+            x, y = rng.normal(size=n), rng.normal(0.5, 1.0, size=m)
+            if kind == "ties":
+                x, y = np.round(x), np.round(y)
+            elif kind == "identical":
+                x, y = np.full(n, 2.0), np.full(m, 2.0)
+            elif kind == "inf":
+                x[0] = np.inf
+            samples.append((x, y))
+    p_values, a12 = stats.rank_sum_tests(samples)
+    for (x, y), p, a in zip(samples, p_values, a12):
+        if len(x) < 2 or len(y) < 2:
+            assert np.isnan(p) and np.isnan(a)
+            continue
+        expected = 1.0 if np.all(x == x[0]) and np.all(y == x[0]) else \
+            mannwhitneyu(x, y, alternative="two-sided").pvalue
+        assert p == expected  # exactly: scipy's method choice is made per pair
+        assert a == stats.vargha_delaney(x, y)
 
 
 def test_identical_samples_tie_and_the_friedman_ranks_are_averaged():
