@@ -15,8 +15,10 @@ $(STAMP): pyproject.toml constraints.txt
 
 setup: $(STAMP)
 
+# The default study from scratch, into a folder git ignores; results/default holds the committed
+# run of the same command (same seed), so the two can be compared (diff their summary.csv).
 run: $(STAMP)
-	$(BIN)/python -m harness run
+	$(BIN)/python -m harness run default --out results/local/default
 
 demo: $(STAMP)
 	$(BIN)/python -m exo_env.demo
