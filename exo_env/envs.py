@@ -376,6 +376,26 @@ def _configure(env, scenario, per_joint, weights, bounds, control_dt, render_mod
     env.render_mode = render_mode
 
 
+def _render_one(env, started: bool):
+    """``render()`` of the single-episode environments: a frame of episode 0."""
+    if env.render_mode is None:
+        gym.logger.warn(
+            "render() called without a render mode; create the environment with "
+            'render_mode="rgb_array" or "human".')
+        return None
+    if not started:
+        raise gym.error.ResetNeeded("call reset() before render()")
+    if env._renderer is None:
+        env._renderer = _make_renderer(env.render_mode, env.metadata["render_fps"])
+    return env._ep.draw(env._renderer, 0)
+
+
+def _close_renderer(env):
+    if env._renderer is not None:
+        env._renderer.close()
+        env._renderer = None
+
+
 class ExoAdmittanceEnv(gym.Env):
     r"""Variable admittance control of a lower-limb rehabilitation exoskeleton.
 
@@ -527,21 +547,10 @@ class ExoAdmittanceEnv(gym.Env):
         return ep.observe()[0], reward, terminated, truncated, info
 
     def render(self):
-        if self.render_mode is None:
-            gym.logger.warn(
-                "render() called without a render mode; create the environment with "
-                'render_mode="rgb_array" or "human".')
-            return None
-        if self._ep.scenario[0] is None:
-            raise gym.error.ResetNeeded("call reset() before render()")
-        if self._renderer is None:
-            self._renderer = _make_renderer(self.render_mode, self.metadata["render_fps"])
-        return self._ep.draw(self._renderer, 0)
+        return _render_one(self, started=self._ep.scenario[0] is not None)
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        _close_renderer(self)
 
 
 class ExoAdmittanceVectorEnv(VectorEnv):
@@ -753,18 +762,7 @@ class ExoAdmittanceTuningEnv(gym.Env):
         return self._obs.copy(), -info["J"], True, False, info
 
     def render(self):
-        if self.render_mode is None:
-            gym.logger.warn(
-                "render() called without a render mode; create the environment with "
-                'render_mode="rgb_array" or "human".')
-            return None
-        if self._ep is None:
-            raise gym.error.ResetNeeded("call reset() before render()")
-        if self._renderer is None:
-            self._renderer = _make_renderer(self.render_mode, self.metadata["render_fps"])
-        return self._ep.draw(self._renderer, 0)
+        return _render_one(self, started=self._ep is not None)
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        _close_renderer(self)
