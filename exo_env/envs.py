@@ -227,8 +227,9 @@ class _Episodes:
             raise ValueError(
                 f"control_dt={self.control_dt} must be a whole multiple of the scenario's "
                 f"integration step Simulation.dt={scenario.sim.dt}")
-        if self.n_sub is None:
-            self.n_sub = n_sub
+        others_running = any(s is not None for j, s in enumerate(self.scenario) if j != i)
+        if self.n_sub is None or not others_running:
+            self.n_sub = n_sub  # the only episode (or the first) sets the step count
         elif n_sub != self.n_sub:
             raise ValueError(
                 f"all episodes of a vector environment need the same Simulation.dt; scenario "

@@ -131,8 +131,10 @@ class Straps:
     """Thigh and shank straps: a linear spring–damper between cuff points (N/m, N·s/m).
 
     The seed (§4.2) gives k = 12 000 for the strap; its "kN/m" would need a 1e-4-degree
-    misalignment to carry 74 N·m and makes the system numerically stiff, so we read N/m: at a
-    cuff 0.2 m from the joint, k·r² ≈ 480 N·m/rad, about 9° for 74 N·m. Measured cuffs absorb much
+    misalignment to carry 74 N·m and makes the system numerically stiff, so we read N/m. Then the
+    thigh cuff alone (0.19 m from the hip) gives k·r² ≈ 430 N·m/rad, and the shank cuff, 0.69 m
+    from the hip, adds ≈ 5 700 N·m/rad at the hip: a joint misalignment of about 0.7° carries
+    74 N·m. Measured cuffs absorb much
     of the power that crosses them (Yandell et al., JNER 2017): the damping gives the coupling a
     damping ratio of roughly 0.1–0.3. The seed puts the straps at the segments' centres of mass;
     ``thigh_cuff`` and ``shank_cuff`` are fractions of the *human* centre-of-mass distance
@@ -244,10 +246,11 @@ class Gait:
 class Simulation:
     """Integration and safety settings.
 
-    Fixed-step RK4 at ``dt`` = 1 ms (the fastest mode of the coupled system, ≈ √((K_d + k r²)/M_d)
-    ≈ 70 rad/s at M_d = 0.1, and the strap modes of a few hundred rad/s are well resolved:
-    |λ·dt| < 0.5 against RK4's stability limit of 2.8; tests check that halving dt changes J by
-    less than 0.1 %). The episode lasts ``strides`` prescribed strides.
+    Fixed-step RK4 at ``dt`` = 1 ms. The fastest mode of the coupled system, the admittance loop
+    against the straps' hip stiffness (≈ 6 100 N·m/rad, see :class:`Straps`), runs at
+    √((K_d + k_hip)/M_d) ≈ 250 rad/s at M_d = 0.1: |λ·dt| ≈ 0.25 against RK4's stability limit of
+    2.8. Tests check that halving dt changes J by less than 0.1 % (measured: below 0.001 %).
+    The episode lasts ``strides`` prescribed strides.
 
     Instability: the run stops when the state is non-finite, a joint angle (wearer's or
     exoskeleton's) leaves [``angle_min``, ``angle_max``] (rad, hip and knee — far beyond what a
@@ -329,6 +332,12 @@ class Scenario:
     def n_steps(self) -> int:
         """Number of integration steps in an episode."""
         return int(round(self.horizon / self.sim.dt))
+
+    def __post_init__(self):
+        if self.n_steps < 1:
+            raise ValueError(
+                f"Scenario {self.name!r}: Simulation.strides × Gait.stride_time = {self.horizon} s "
+                f"is shorter than one step of {self.sim.dt} s")
 
     def replace(self, **changes) -> Scenario:
         """A copy with some fields changed; nested fields by ``part__field=value``.

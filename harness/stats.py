@@ -214,7 +214,9 @@ def friedman(usable: pd.DataFrame, methods: list[str] | None = None) -> dict:
     if matrix.shape[1] < 3 or matrix.shape[0] < 2:
         out["note"] = "the Friedman test needs at least three methods and two problems"
         return out
-    if np.all(ranks == ranks[0]):
+    if np.all(ranks == ranks.mean(axis=1, keepdims=True)):
+        # every method ties with every other on every problem: no evidence at all (scipy's
+        # statistic would divide by zero)
         out.update(statistic=0.0, p_value=1.0)
     else:
         result = friedmanchisquare(*[matrix[c].to_numpy() for c in matrix.columns])

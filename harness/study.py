@@ -233,12 +233,20 @@ def override(study: Study, *, methods: list[str] | None = None,
     """Apply command-line flags to a study and check the result again.
 
     ``--budget`` replaces the budget of every problem (per-problem budgets included), so the
-    methods still share one budget per problem.
+    methods still share one budget per problem. ``--methods`` always keeps the study's
+    reference method (its stored runs are reused): every other method is reported against it,
+    so running a subset must not silently change what the marks compare with. ``--problems``
+    keeps the per-problem budgets of the problems it selects.
     """
     where = f"study {study.name!r}"
     changes: dict[str, Any] = {}
     if methods:
+        methods = list(methods)
+        if study.reference in study.methods and study.reference not in methods:
+            methods.insert(0, study.reference)
         changes["methods"] = tuple(methods)
+    if problems:
+        changes["budgets"] = {k: v for k, v in study.budgets.items() if k in problems}
     if runs is not None:
         changes["runs"] = _int(runs, where, "--runs", minimum=1)
     if budget is not None:

@@ -424,3 +424,19 @@ def test_step_before_reset_is_refused():
         ExoAdmittanceEnv().step(np.zeros(3))
     with pytest.raises(gym.error.ResetNeeded):
         ExoAdmittanceVectorEnv(2).step(np.zeros((2, 3)))
+
+
+def test_single_env_can_switch_to_a_scenario_with_another_step():
+    """Reset options choose the scenario, whatever its integration step."""
+    env = ExoAdmittanceEnv()
+    env.reset(seed=0)
+    fine = exo_env.SCENARIOS["nominal"].replace(sim__dt=5e-4)
+    obs, _ = env.reset(options={"scenario": fine})
+    assert env.observation_space.contains(obs)
+    a = params_to_action([2.0, 12.0, 52.0], env.bounds).astype(np.float32)
+    ret, done = 0.0, False
+    while not done:
+        obs, r, term, trunc, _ = env.step(a)
+        ret += r
+        done = term or trunc
+    assert ret == pytest.approx(-exo_env.AdmittanceTask(fine)([2.0, 12.0, 52.0]), rel=1e-9)

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+from scipy.stats import friedmanchisquare
 
 from harness import cli, executors, methods, problems, report, runner, seeding, stats, study
 from harness.store import Store
@@ -679,6 +680,21 @@ def test_identical_samples_tie_and_the_friedman_ranks_are_averaged():
     fried = stats.friedman(frame, ["x", "y", "z"])
     assert fried["ranks"].to_dict() == {"x": 1.5, "y": 1.5, "z": 3.0}
     assert fried["posthoc"].shape == (3, 3)
+    expected = friedmanchisquare([0.0] * 3, [0.0] * 3, [1.0] * 3)
+    assert fried["p_value"] == pytest.approx(expected.pvalue)
+
+
+def test_friedman_on_a_consistent_strict_order_is_significant():
+    """The same strict order on every problem is the strongest evidence, not 'no difference'."""
+    frame = pd.DataFrame([{"problem": p, "method": m, "run": 0, "best": v}
+                          for p in ("a", "b", "c", "d")
+                          for m, v in (("x", 1.0), ("y", 2.0), ("z", 3.0))])
+    fried = stats.friedman(frame, ["x", "y", "z"])
+    expected = friedmanchisquare([1.0] * 4, [2.0] * 4, [3.0] * 4)
+    assert fried["statistic"] == pytest.approx(expected.statistic)
+    assert fried["p_value"] == pytest.approx(expected.pvalue) and fried["p_value"] < 0.05
+    frame["best"] = 0.0  # all tied: no evidence
+    assert stats.friedman(frame, ["x", "y", "z"])["p_value"] == 1.0
 
 
 def test_iohprofiler_export_matches_the_format_ioh_writes(finished_study, tmp_path):

@@ -322,3 +322,87 @@ def test_simulate_batch_status_and_shapes():
     # the two scenarios have different horizons
     assert acc[0, D.M_T_END] == pytest.approx(NOMINAL.horizon)
     assert acc[1, D.M_T_END] == pytest.approx(exo_env.SCENARIOS["fast-cadence"].horizon)
+
+
+# --- the Lagrangian terms and the strap mapping, by finite differences -------------------------
+
+@given(q=st.tuples(st.floats(-1.2, 2.0), st.floats(-0.6, 2.4)),
+       v=st.tuples(st.floats(-8, 8), st.floats(-8, 8)))
+@settings(max_examples=100, deadline=None)
+def test_coriolis_term_equals_the_lagrangian_one(q, v):
+    """Euler–Lagrange for T = ½ vᵀ M(q) v: C(q, v) v = Ṁ v − ∂T/∂q (M by central differences)."""
+    h = 1e-6
+    q, v = np.array(q), np.array(v)
+    M_dot = (mass_matrix(q + h * v) - mass_matrix(q - h * v)) / (2 * h)
+    dT_dq = np.array([
+        0.5 * v @ ((mass_matrix(q + h * e) - mass_matrix(q - h * e)) / (2 * h)) @ v
+        for e in np.eye(2)])
+    assert np.allclose(coriolis_matrix(q, v) @ v, M_dot @ v - dT_dq, atol=1e-6)
+
+
+def test_cuff_jacobians_match_finite_differences():
+    l1, r1, r2 = HUMAN.thigh.length, 0.19, 0.26
+    rng = np.random.default_rng(0)
+    for q in rng.uniform([-1.0, -0.5], [1.8, 2.2], size=(20, 2)):
+        out = D._cuffs(q[0], q[1], 0.0, 0.0, l1, r1, r2)
+        pos = np.array([out[0], out[1], out[6], out[7]])  # thigh x, y; shank x, y
+        J = np.array([[out[4], 0.0], [out[5], 0.0], [out[10], out[12]], [out[11], out[13]]])
+        h = 1e-7
+        numeric = np.empty((4, 2))
+        for j in range(2):
+            dq = np.zeros(2)
+            dq[j] = h
+            plus, minus = (D._cuffs(*(q + s * dq), 0.0, 0.0, l1, r1, r2) for s in (1, -1))
+            numeric[:, j] = (np.array([plus[0], plus[1], plus[6], plus[7]])
+                             - np.array([minus[0], minus[1], minus[6], minus[7]])) / (2 * h)
+        assert np.allclose(J, numeric, atol=1e-7)
+        assert np.allclose(pos[:2], r1 * np.array([np.sin(q[0]), -np.cos(q[0])]))
+
+
+def test_interaction_torque_is_the_gradient_of_the_strap_energy():
+    """With undamped straps, T_int (the straps' load on the exoskeleton) = ∂V/∂q_e for
+    V = Σ ½ k |p_h − p_e|²: it checks the Jacobians, their transpose and the sign together."""
+    scenario = NOMINAL.replace(straps__damping=(0.0, 0.0))
+    packed = PackedScenarios([scenario], Weights())
+    sp, row = packed.sp[0], packed.tables[0][0]
+    l1, r1, r2 = sp[D.L1], sp[D.S_R1], sp[D.S_R2]
+    k1, k2 = sp[D.S_K1], sp[D.S_K2]
+
+    def energy(qh, qe):
+        a = D._cuffs(qh[0], qh[1], 0.0, 0.0, l1, r1, r2)
+        b = D._cuffs(qe[0], qe[1], 0.0, 0.0, l1, r1, r2)
+        return 0.5 * (k1 * ((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2)
+                      + k2 * ((a[6] - b[6]) ** 2 + (a[7] - b[7]) ** 2))
+
+    qh, qe = np.array([0.35, 0.8]), np.array([0.30, 0.9])
+    x = np.zeros(D.N_STATE)
+    x[D.X_QH:D.X_QH + 2], x[D.X_QE:D.X_QE + 2] = qh, qe
+    dx, out = np.empty(D.N_STATE), np.empty(D.N_OUT)
+    D.derivative(x, np.ones(6), sp, row, False, dx, out)
+    h = 1e-7
+    grad = [(energy(qh, qe + h * e) - energy(qh, qe - h * e)) / (2 * h) for e in np.eye(2)]
+    assert np.allclose(out[D.O_TINT:D.O_TINT + 2], grad, rtol=1e-6)
+    assert abs(out[D.O_TINT]) > 1.0  # a real load, not a trivially zero one
+
+
+def test_admittance_moves_the_reference_toward_the_wearer():
+    """ΔT = −T_f: a wearer pulling the exoskeleton forward (T_int < 0) accelerates Δq forward."""
+    packed = PackedScenarios([NOMINAL], Weights())
+    x = np.zeros(D.N_STATE)
+    x[D.X_TF:D.X_TF + 2] = (-10.0, -4.0)  # sensed load: the wearer pushes ahead at both joints
+    dx, out = np.empty(D.N_STATE), np.empty(D.N_OUT)
+    D.derivative(x, np.array([2.0, 12.0, 52.0, 2.0, 12.0, 52.0]), packed.sp[0],
+                 packed.tables[0][0], True, dx, out)
+    assert dx[D.X_DV] == pytest.approx(10.0 / 2.0) and dx[D.X_DV + 1] == pytest.approx(4.0 / 2.0)
+
+
+def test_robust_task_with_scenarios_of_different_horizons():
+    names = ["nominal", "fast-cadence"]
+    p = np.array([[2.0, 12.0, 52.0], [5.0, 30.0, 100.0]])
+    expected = np.mean([exo_env.AdmittanceTask(n)(p) for n in names], axis=0)
+    assert np.allclose(exo_env.AdmittanceTask(names)(p), expected, rtol=1e-12)
+
+
+def test_an_episode_shorter_than_one_step_is_refused():
+    with pytest.raises(ValueError, match="strides"):
+        exo_env.AdmittanceTask(NOMINAL.replace(sim__strides=1e-5))
