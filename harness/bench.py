@@ -95,7 +95,7 @@ class Settings:
         cores = _cores()
         if quick:
             return cls(quick, cores, repeats or 3, 128, 1, 2000, 64, 40, 1,
-                       ("--runs", str(study_runs or 1), "--problems", "F1", "--methods", "zoa",
+                       ("--runs", str(study_runs or 1), "--problems", "F1", "--methods", "izoa",
                         "pso"), repeats or 1)
         return cls(quick, cores, repeats or 5, 512, 3, 10000, 64, 200, 3,
                    ("--runs", str(study_runs or STUDY_RUNS)), repeats or 3)
