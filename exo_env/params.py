@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -18,20 +19,31 @@ import numpy as np
 from .gait import WINTER_COEFFS_DEG
 
 
+def _real(value) -> bool:
+    """A finite real number (Python or numpy), not a bool."""
+    return (isinstance(value, numbers.Real) and not isinstance(value, bool)
+            and math.isfinite(value))
+
+
+def _check_number(obj, name, minimum, strict):
+    """Check a scalar field and store it as a Python float (fields may come from numpy or
+    TOML)."""
+    value = getattr(obj, name)
+    if not (_real(value) and (value > minimum if strict else value >= minimum)):
+        bound = ">" if strict else ">="
+        raise ValueError(
+            f"{type(obj).__name__}.{name} must be a finite number {bound} {minimum}, got {value!r}")
+    object.__setattr__(obj, name, float(value))
+
+
 def _check_positive(obj, *names):
     for name in names:
-        value = getattr(obj, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ValueError(
-                f"{type(obj).__name__}.{name} must be a finite number > 0, got {value!r}")
+        _check_number(obj, name, 0.0, strict=True)
 
 
 def _check_nonnegative(obj, *names):
     for name in names:
-        value = getattr(obj, name)
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-            raise ValueError(
-                f"{type(obj).__name__}.{name} must be a finite number >= 0, got {value!r}")
+        _check_number(obj, name, 0.0, strict=False)
 
 
 @dataclass(frozen=True)
@@ -111,12 +123,17 @@ class Exoskeleton:
 
 
 def _check_pair(obj, name, minimum=0.0, strict=False):
+    """Check a (hip, knee) field — any sequence of two numbers — and store it as a tuple of
+    Python floats."""
     value = getattr(obj, name)
+    try:
+        pair = tuple(value)
+    except TypeError:
+        pair = ()
     ok = (
-        isinstance(value, tuple)
-        and len(value) == 2
-        and all(isinstance(v, (int, float)) and math.isfinite(v) for v in value)
-        and all((v > minimum) if strict else (v >= minimum) for v in value)
+        len(pair) == 2
+        and all(_real(v) for v in pair)
+        and all((v > minimum) if strict else (v >= minimum) for v in pair)
     )
     if not ok:
         bound = ">" if strict else ">="
@@ -124,6 +141,7 @@ def _check_pair(obj, name, minimum=0.0, strict=False):
             f"{type(obj).__name__}.{name} must be a (hip, knee) pair of finite numbers "
             f"{bound} {minimum}, got {value!r}"
         )
+    object.__setattr__(obj, name, tuple(float(v) for v in pair))
 
 
 @dataclass(frozen=True)
@@ -216,8 +234,7 @@ class Wearer:
         _check_pair(self, "damping", minimum=0.0)
         _check_pair(self, "amplitude", minimum=0.0)
         _check_pair(self, "offset", minimum=-math.inf)
-        if not (isinstance(self.phase_lead, (int, float)) and math.isfinite(self.phase_lead)):
-            raise ValueError(f"Wearer.phase_lead must be a finite number, got {self.phase_lead!r}")
+        _check_number(self, "phase_lead", -math.inf, strict=True)
         _check_positive(self, "cadence")
 
 
@@ -278,8 +295,10 @@ class Simulation:
         if self.dt > 0.01:
             raise ValueError(
                 f"Simulation.dt must be at most 0.01 s for RK4 to be stable, got {self.dt!r}")
+        _check_pair(self, "angle_min", minimum=-math.inf)
+        _check_pair(self, "angle_max", minimum=-math.inf)
         lo, hi = self.angle_min, self.angle_max
-        if not (len(lo) == 2 and len(hi) == 2 and all(a < b for a, b in zip(lo, hi))):
+        if not all(a < b for a, b in zip(lo, hi)):
             raise ValueError(f"Simulation.angle_min must lie below angle_max, got {lo!r}, {hi!r}")
 
 

@@ -406,3 +406,17 @@ def test_robust_task_with_scenarios_of_different_horizons():
 def test_an_episode_shorter_than_one_step_is_refused():
     with pytest.raises(ValueError, match="strides"):
         exo_env.AdmittanceTask(NOMINAL.replace(sim__strides=1e-5))
+
+
+def test_parameters_accept_numpy_scalars_and_lists_and_store_floats():
+    sc = NOMINAL.replace(wearer__stiffness=[np.float32(40.0), 2], wearer__effort=np.float32(0.5),
+                         gait__stride_time=np.int64(2))
+    assert sc.wearer.stiffness == (40.0, 2.0) and type(sc.wearer.stiffness[1]) is float
+    assert type(sc.wearer.effort) is float and sc.gait.stride_time == 2.0
+    assert sc == NOMINAL.replace(wearer__stiffness=(40.0, 2.0), wearer__effort=0.5,
+                                 gait__stride_time=2.0)
+    for bad in ([1.0], [1.0, "x"], 3.0, [1.0, np.nan]):
+        with pytest.raises(ValueError, match="stiffness"):
+            NOMINAL.replace(wearer__stiffness=bad)
+    with pytest.raises(ValueError, match="effort"):
+        NOMINAL.replace(wearer__effort=True)
