@@ -586,6 +586,7 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         self._ep = _Episodes(self.num_envs, self.bounds, self.weights, self.control_dt)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._all_reset = False
         self._renderers = None
 
     def _rng(self, i):
@@ -619,14 +620,17 @@ class ExoAdmittanceVectorEnv(VectorEnv):
                 self._rngs[i], _ = seeding.np_random(seeds[i])
             self._ep.start(i, _resolve(choice, self._rng(i)))
         self._autoreset[mask] = False
+        self._all_reset = all(s is not None for s in self._ep.scenario)
         obs = self._ep.observe()
         started = mask.copy()
         return obs, self._infos(np.zeros(n, dtype=bool), started)
 
     def step(self, actions):
         ep = self._ep
-        if ep.scenario[0] is None:
-            raise gym.error.ResetNeeded("call reset() before step()")
+        if not self._all_reset:  # as SyncVectorEnv: every sub-environment must have been reset
+            never = [i for i, s in enumerate(ep.scenario) if s is None]
+            raise gym.error.ResetNeeded(
+                f"call reset() before step(): sub-environments {never[:8]} were never reset")
         restart = self._autoreset.copy()
         ep.set_actions(actions)
         rewards = ep.advance()

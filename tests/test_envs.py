@@ -440,3 +440,13 @@ def test_single_env_can_switch_to_a_scenario_with_another_step():
         ret += r
         done = term or trunc
     assert ret == pytest.approx(-exo_env.AdmittanceTask(fine)([2.0, 12.0, 52.0]), rel=1e-9)
+
+
+def test_vector_env_refuses_to_step_sub_environments_never_reset():
+    env = ExoAdmittanceVectorEnv(4)
+    mask = np.array([False, True, True, True])
+    env.reset(seed=0, options={"reset_mask": mask})
+    with pytest.raises(gym.error.ResetNeeded, match=r"\[0\]"):
+        env.step(np.zeros((4, 3), np.float32))
+    env.reset(seed=0)
+    env.step(np.zeros((4, 3), np.float32))
