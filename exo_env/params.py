@@ -276,8 +276,9 @@ class Simulation:
     diverge: it settles into a 10–20 Hz limit cycle that shakes the leg with ±70–120 N·m. A real
     device's supervisor stops that; ours watches the RMS, over a ``chatter_window`` (s) moving
     window, of the rate of change of the sensed interaction torque and stops above
-    ``torque_rate_limit`` (N·m/s). Gait itself stays below about 1 300 N·m/s on every named
-    scenario (fast cadence, passive, is the highest); the limit cycles run at 4 500–5 500.
+    ``torque_rate_limit`` (N·m/s). Gait itself stays below 1 500 N·m/s on every named
+    scenario, passive or at the seed's parameters (fast cadence, passive, is the highest), while
+    a limit cycle crosses the limit within a second (both checked in ``tests/test_model.py``).
     """
 
     dt: float = 1e-3

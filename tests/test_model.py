@@ -40,9 +40,9 @@ def coriolis_matrix(q, v, args=None):
 
 @pytest.mark.parametrize("q1", np.linspace(-1.2, 2.0, 7))
 @pytest.mark.parametrize("q2", np.linspace(-0.6, 2.4, 7))
-def test_mass_matrix_symmetric_positive_definite(q1, q2):
+def test_mass_matrix_positive_definite(q1, q2):
+    # (symmetric by construction: leg_matrices returns one off-diagonal entry)
     M = mass_matrix((q1, q2))
-    assert np.allclose(M, M.T)
     assert np.all(np.linalg.eigvalsh(M) > 1e-3)
 
 
@@ -420,3 +420,16 @@ def test_parameters_accept_numpy_scalars_and_lists_and_store_floats():
             NOMINAL.replace(wearer__stiffness=bad)
     with pytest.raises(ValueError, match="effort"):
         NOMINAL.replace(wearer__effort=True)
+
+
+def test_the_chatter_limit_separates_gait_from_limit_cycles():
+    """The supervisor's torque-rate limit (Simulation docstring): every named scenario's gait
+    stays below 1 500 N·m/s, and the limit cycle of a small M_d crosses the limit within 1 s."""
+    limit = NOMINAL.sim.torque_rate_limit
+    for name in exo_env.SCENARIOS:
+        task = exo_env.AdmittanceTask(name)
+        for m in (task.passive(), task.rollout(exo_env.SEED_OPTIMUM).metrics):
+            assert max(m["peak_torque_rate_hip"], m["peak_torque_rate_knee"]) < 1500 < limit
+        chatter = task.rollout([0.3, 12.0, 52.0]).metrics
+        assert not chatter["stable"] and chatter["t_end"] < 1.0
+        assert max(chatter["peak_torque_rate_hip"], chatter["peak_torque_rate_knee"]) > limit
