@@ -34,13 +34,18 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
-from numba import njit
 
 from . import dynamics as D
 from .model import PackedScenarios, expand_admittance
 from .params import Scenario, Weights
 from .scenarios import get_scenario, sample_scenario
-from .task import metrics_from_accumulators, parameter_box, parameter_names
+from .task import (
+    METRIC_NAMES,
+    metric_table,
+    metrics_from_accumulators,
+    parameter_box,
+    parameter_names,
+)
 
 __all__ = [
     "ExoAdmittanceEnv", "ExoAdmittanceVectorEnv", "ExoAdmittanceTuningEnv",
@@ -64,9 +69,14 @@ def action_to_params(action, bounds) -> np.ndarray:
     return _to_params(np.clip(a, -1.0, 1.0), *_log_box(bounds))
 
 
-def _to_params(a, log_lo, log_span, out=None):
-    """The mapping itself, for actions already in [−1, 1]."""
-    return np.exp(log_lo + 0.5 * (a + 1.0) * log_span, out=out)
+def _to_params(a, log_lo, log_span):
+    """The mapping itself, for actions already in [−1, 1]: the environments' own compiled
+    kernel, so that both give the same parameters to the last bit."""
+    a = np.asarray(a, dtype=float)
+    flat = np.ascontiguousarray(a.reshape(-1, a.shape[-1]))
+    out = np.empty_like(flat)
+    D.params_from_actions(flat, log_lo, log_span, out)
+    return out.reshape(a.shape)
 
 
 def params_to_action(params, bounds) -> np.ndarray:
@@ -91,77 +101,9 @@ OBSERVATION_NAMES = (
     "q_e_hip", "q_e_knee", "dq_e_hip", "dq_e_knee", "q_r_hip", "q_r_knee",
     "T_int_hip", "T_int_knee", "sin_phase", "cos_phase",
 )
-_O_Q, _O_V, _O_R, _O_T, _O_SIN, _O_COS, _O_P = 0, 2, 4, 6, 8, 9, 10
 #: The observation box (before the parameters): values outside it are clipped into it.
 _OBS_HIGH = np.array([math.pi, math.pi, 50.0, 50.0, 2 * math.pi, 2 * math.pi,
                       500.0, 500.0, 1.0, 1.0])
-
-
-# --- the compiled per-step kernels -------------------------------------------------------------
-# Mapping the actions and assembling the observation handle a dozen numbers each: done with
-# numpy, the overhead of its many small calls took over twice as long as the physics of the
-# control step. These kernels do each in one compiled call, for one episode or a whole batch.
-#
-# They index the state and the reference table of exo_env.dynamics. numba freezes such
-# constants into its on-disk cache, and invalidates the cache only when the file defining the
-# kernel changes: an edit of dynamics.py would leave kernels here on the old layout. So the
-# indices they read are spelled out here, checked against dynamics' at every import, and the
-# kernels call none of dynamics' kernels (whose code would be frozen the same way).
-_X_QE, _X_VE, _X_DQ, _X_TF = 4, 6, 8, 12  # state: q_e, dq_e, delta q, T_f (2 entries each)
-_R_QD = 0  # reference table: q_d (2 entries)
-_RUNNING = 0  # episode status
-if (_X_QE, _X_VE, _X_DQ, _X_TF, _R_QD, _RUNNING) != (
-        D.X_QE, D.X_VE, D.X_DQ, D.X_TF, D.R_QD, D.RUNNING):
-    raise ImportError("the layout of exo_env.dynamics changed: update the indices above "
-                      "the kernels of exo_env/envs.py")
-
-
-@njit(cache=True)
-def _set_actions_kernel(actions, status, log_lo, log_span, action, log_adm):
-    """Episode i, if running, takes ``actions[i]``, clipped to [−1, 1], into ``action[i]``;
-    the others keep theirs. Then every episode's log parameters, log p as in
-    :func:`action_to_params`, go into ``log_adm[i]`` in the layout of the admittance (hip
-    M_d, B_d, K_d, then the knee's). Returns the first running episode whose action is not
-    finite, having changed nothing, or −1."""
-    n, d = actions.shape
-    for i in range(n):
-        for j in range(d):
-            if status[i] == _RUNNING and not math.isfinite(actions[i, j]):
-                return i
-    for i in range(n):
-        if status[i] == _RUNNING:
-            for j in range(d):
-                action[i, j] = min(max(actions[i, j], -1.0), 1.0)
-        for j in range(6):
-            c = j % d  # d = 3: the same parameters at both joints
-            log_adm[i, j] = log_lo[c] + 0.5 * (action[i, c] + 1.0) * log_span[c]
-    return -1
-
-
-@njit(cache=True)
-def _box(v, high):
-    """v clipped into [−high, high]; NaN becomes −high (as np.fmax, then np.fmin, do)."""
-    if not v >= -high:
-        return -high
-    return min(v, high)
-
-
-@njit(cache=True)
-def _observe_kernel(x, k, slot, tables, phase_rate, action, high, obs):
-    """The observation of every episode i into ``obs[i]`` (float32), clipped into ±``high``:
-    a failed run may end beyond the box, or non-finite."""
-    for i in range(x.shape[0]):
-        xi, ref, o = x[i], tables[slot[i], 2 * k[i]], obs[i]
-        for j in range(2):
-            o[_O_Q + j] = _box(xi[_X_QE + j], high[_O_Q + j])
-            o[_O_V + j] = _box(xi[_X_VE + j], high[_O_V + j])
-            o[_O_R + j] = _box(ref[_R_QD + j] + xi[_X_DQ + j], high[_O_R + j])
-            o[_O_T + j] = _box(xi[_X_TF + j], high[_O_T + j])
-        angle = 2.0 * math.pi * ((k[i] * phase_rate[i]) % 1.0)
-        o[_O_SIN] = _box(math.sin(angle), high[_O_SIN])
-        o[_O_COS] = _box(math.cos(angle), high[_O_COS])
-        for j in range(action.shape[1]):
-            o[_O_P + j] = _box(action[i, j], high[_O_P + j])
 
 
 def _observation_space(dim):
@@ -174,9 +116,6 @@ def _resolve(choice, rng) -> Scenario:
     if isinstance(choice, str) and choice == "sample":
         return sample_scenario(rng)
     return get_scenario(choice)
-
-
-_NO_TRACE = np.empty((0, D.N_TRACE))
 
 
 class _Episodes:
@@ -207,7 +146,7 @@ class _Episodes:
         self.adm = np.ascontiguousarray(
             expand_admittance(_to_params(self.action, self._log_lo, self._log_span)))
         self.params = self.adm[:, :self.dim]  # a view: d = 3 shares (M_d, B_d, K_d)
-        self._centre = self.params[0].copy()
+        self._centre_adm = self.adm[0].copy()  # the admittance at action 0
         self.scenario: list[Scenario | None] = [None] * n
         self.phase_rate = np.zeros(n)  # dt / stride: gait phase per integration step
         self.slot = np.full(n, -1, np.int64)
@@ -216,25 +155,37 @@ class _Episodes:
         self._slot_of: dict[Any, int] = {}  # scenario -> slot
         self._key: list[Any] = []  # slot -> scenario
         self._users: list[int] = []  # slot -> number of episodes reading it
-        self._work = np.empty((6, D.N_STATE))
         self._high = np.concatenate([_OBS_HIGH, np.ones(self.dim)])
+        self._work = D.new_workspace(n)
 
     # --- starting episodes ---------------------------------------------------------------------
     def start(self, i, scenario: Scenario):
         """Put episode i at t = 0 of ``scenario``, parameters at the centre of the box."""
+        if scenario is not self.scenario[i]:  # (a restart of the same scenario keeps its slot)
+            self._assign(i, scenario)
+        slot = self.slot[i]
+        D.initial_state(self.sp[slot], self.tables[slot], self.x[i])
+        D.reset_metrics(self.acc[i])
+        self.k[i] = 0
+        self.status[i] = D.RUNNING
+        self.action[i] = 0.0
+        self.adm[i] = self._centre_adm
+
+    def _assign(self, i, scenario: Scenario):
+        """Give episode i ``scenario``: check its step count, load it into a bank slot."""
         n_sub = round(self.control_dt / scenario.sim.dt)
         if n_sub < 1 or abs(n_sub * scenario.sim.dt - self.control_dt) > 1e-9 * self.control_dt:
             raise ValueError(
                 f"control_dt={self.control_dt} must be a whole multiple of the scenario's "
                 f"integration step Simulation.dt={scenario.sim.dt}")
-        others_running = any(s is not None for j, s in enumerate(self.scenario) if j != i)
-        if self.n_sub is None or not others_running:
+        if n_sub != self.n_sub:
+            others_running = any(s is not None for j, s in enumerate(self.scenario) if j != i)
+            if self.n_sub is not None and others_running:
+                raise ValueError(
+                    f"all episodes of a vector environment need the same Simulation.dt; "
+                    f"scenario {scenario.name!r} has {scenario.sim.dt}, the others "
+                    f"{self.control_dt / self.n_sub}")
             self.n_sub = n_sub  # the only episode (or the first) sets the step count
-        elif n_sub != self.n_sub:
-            raise ValueError(
-                f"all episodes of a vector environment need the same Simulation.dt; scenario "
-                f"{scenario.name!r} has {scenario.sim.dt}, the others "
-                f"{self.control_dt / self.n_sub}")
         if self.slot[i] >= 0:
             self._users[self.slot[i]] -= 1
         slot = self._load(scenario)
@@ -242,12 +193,6 @@ class _Episodes:
         self.slot[i] = slot
         self.scenario[i] = scenario
         self.phase_rate[i] = scenario.sim.dt / scenario.gait.stride_time
-        D.initial_state(self.sp[slot], self.tables[slot], self.x[i])
-        D.reset_metrics(self.acc[i])
-        self.k[i] = 0
-        self.status[i] = D.RUNNING
-        self.action[i] = 0.0
-        self.adm[i] = expand_admittance(self._centre)
 
     def _load(self, scenario) -> int:
         """The bank slot holding ``scenario``, packing it into a free (or new) slot if needed."""
@@ -282,50 +227,55 @@ class _Episodes:
         return slot
 
     # --- stepping -------------------------------------------------------------------------------
+    def _actions(self, actions) -> np.ndarray:
+        return np.asarray(actions, dtype=float).reshape(self.n, self.dim)
+
+    def _refuse(self, i, actions):
+        where = f" (env {i})" if self.n > 1 else ""
+        raise ValueError(f"action{where} must be finite, got {actions[i]!r}")
+
     def set_actions(self, actions):
         """Set the parameters of the running episodes from their actions (n, d); clipped to
         [−1, 1]. Rows of finished episodes are ignored (they are about to be reset)."""
-        a = np.asarray(actions, dtype=float).reshape(self.n, self.dim)
-        i = _set_actions_kernel(a, self.status, self._log_lo, self._log_span, self.action,
-                                self.adm)
+        a = self._actions(actions)
+        i = D.set_actions(a, self.status, self._log_lo, self._log_span, self.action, self.adm)
         if i >= 0:
-            where = f" (env {i})" if self.n > 1 else ""
-            raise ValueError(f"action{where} must be finite, got {a[i]!r}")
-        # the kernel wrote log p of every episode; the exp is numpy's, not the kernel's (libm's,
-        # which can differ in the last bit), so that the parameters are bit for bit those of
-        # action_to_params
-        np.exp(self.adm, out=self.adm)
+            self._refuse(i, a)
 
     def advance(self, n_sub=None) -> np.ndarray:
         """Integrate every running episode over one control step (or ``n_sub`` integration
         steps); returns each episode's reward −ΔJ (0 for episodes not running)."""
-        if self.n == 1:
-            return np.array([self.advance_one(n_sub)])
         j_before = self.acc[:, D.M_J].copy()
         D.advance_batch(self.x, self.k, self.status, self.n_sub if n_sub is None else n_sub,
-                        self.adm, self.sp, self.tables, self.slot, True, self.acc)
+                        self.adm, self.sp, self.tables, self.slot, True, self.acc, self._work)
         return j_before - self.acc[:, D.M_J]
 
-    def advance_one(self, n_sub=None) -> float:
-        """:meth:`advance` of the only episode (n = 1), on the serial kernel: no thread
-        start-up for a single episode."""
-        j_before = self.acc[0, D.M_J]
-        if self.status[0] == D.RUNNING:
-            s = self.slot[0]
-            self.k[0], self.status[0] = D.advance(
-                self.x[0], self.k[0], self.n_sub if n_sub is None else n_sub, self.adm[0],
-                self.sp[s], self.tables[s], True, self.acc[0], _NO_TRACE, self._work)
-        return float(j_before - self.acc[0, D.M_J])
+    def step(self, actions):
+        """:meth:`set_actions`, :meth:`advance` one control step and :meth:`observe`, in one
+        compiled call. Returns (rewards, observations)."""
+        a = self._actions(actions)
+        rewards = np.empty(self.n)
+        obs = np.empty((self.n, D.OBS_P + self.dim), np.float32)
+        i = D.env_step(a, self._log_lo, self._log_span, self.action, self.x, self.k,
+                       self.status, self.n_sub, self.adm, self.sp, self.tables, self.slot,
+                       self.acc, self._work, self.phase_rate, self._high, rewards, obs)
+        if i >= 0:
+            self._refuse(i, a)
+        return rewards, obs
 
     def observe(self) -> np.ndarray:
         """The observations (n, 10 + d) as float32, clipped into the observation box."""
-        obs = np.empty((self.n, _O_P + self.dim), np.float32)
-        _observe_kernel(self.x, self.k, self.slot, self.tables, self.phase_rate, self.action,
-                        self._high, obs)
+        obs = np.empty((self.n, D.OBS_P + self.dim), np.float32)
+        D.observe(self.x, self.k, self.slot, self.tables, self.phase_rate, self.action,
+                  self._high, obs)
         return obs
 
     def metrics(self, i) -> dict:
         return metrics_from_accumulators(self.acc[i], int(self.status[i]))
+
+    def metric_table(self, index) -> np.ndarray:
+        """The metrics of the episodes ``index`` (rows; columns as ``METRIC_NAMES``)."""
+        return metric_table(self.acc, self.status, index)
 
     def draw(self, renderer, i):
         """Draw episode i with ``renderer`` (a :class:`exo_env.render.LegRenderer`)."""
@@ -536,8 +486,7 @@ class ExoAdmittanceEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         if ep.status[0] != D.RUNNING:
             gym.logger.warn("step() called after the episode ended; call reset() first.")
-        ep.set_actions(action)
-        reward = ep.advance_one()
+        rewards, obs = ep.step(action)
         status = ep.status[0]
         terminated, truncated = bool(status == D.FAILED), bool(status == D.FINISHED)
         info = {"params": ep.params[0].copy(), "stable": not terminated}
@@ -545,7 +494,7 @@ class ExoAdmittanceEnv(gym.Env):
             info.update(ep.metrics(0))
         if self.render_mode == "human":
             self.render()
-        return ep.observe()[0], reward, terminated, truncated, info
+        return obs[0], float(rewards[0]), terminated, truncated, info
 
     def render(self):
         return _render_one(self, started=self._ep.scenario[0] is not None)
@@ -586,6 +535,8 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         self._ep = _Episodes(self.num_envs, self.bounds, self.weights, self.control_dt)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._every = np.ones(self.num_envs, dtype=bool)
+        self._every.flags.writeable = False
         self._all_reset = False
         self._renderers = None
 
@@ -631,36 +582,39 @@ class ExoAdmittanceVectorEnv(VectorEnv):
             never = [i for i, s in enumerate(ep.scenario) if s is None]
             raise gym.error.ResetNeeded(
                 f"call reset() before step(): sub-environments {never[:8]} were never reset")
-        restart = self._autoreset.copy()
-        ep.set_actions(actions)
-        rewards = ep.advance()
-        for i in np.flatnonzero(restart):
-            ep.start(i, _resolve(self.scenario, self._rng(i)))
+        restart = self._autoreset  # (replaced below, not changed in place)
+        rewards, obs = ep.step(actions)
+        if restart.any():  # next-step autoreset: these episodes ended at the last step
+            for i in np.flatnonzero(restart):
+                ep.start(i, _resolve(self.scenario, self._rng(i)))
+            obs[restart] = ep.observe()[restart]
         terminated = ep.status == D.FAILED
         truncated = ep.status == D.FINISHED
         ended = terminated | truncated
         self._autoreset = ended
-        return ep.observe(), rewards, terminated, truncated, self._infos(ended, restart)
+        return obs, rewards, terminated, truncated, self._infos(ended, restart)
 
     def _infos(self, ended, started):
         """The infos SyncVectorEnv would assemble from the single environments': arrays with
-        ``_key`` masks."""
+        ``_key`` masks (read-only when shared between keys)."""
         n, ep = self.num_envs, self._ep
-        every = np.ones(n, dtype=bool)
-        infos = {"params": ep.params.copy(), "_params": every,
-                 "stable": ep.status != D.FAILED, "_stable": every.copy()}
+        infos = {"params": ep.params.copy(), "_params": self._every,
+                 "stable": ep.status != D.FAILED, "_stable": self._every}
         if started.any():
             names = np.full(n, None, dtype=object)
             for i in np.flatnonzero(started):
                 names[i] = ep.scenario[i].name
             infos["scenario"], infos["_scenario"] = names, started.copy()
-        for i in np.flatnonzero(ended):
-            for key, value in ep.metrics(i).items():
-                if key not in infos:
-                    infos[key] = np.zeros(n, dtype=type(value))
-                    infos[f"_{key}"] = np.zeros(n, dtype=bool)
-                infos[key][i] = value
-                infos[f"_{key}"][i] = True
+        index = np.flatnonzero(ended)
+        if index.size:  # the metrics of the episodes that ended, 0 elsewhere
+            table = np.zeros((len(METRIC_NAMES), n))
+            table[:, index] = ep.metric_table(index).T
+            mask = ended.copy()
+            mask.flags.writeable = False
+            for key, values in zip(METRIC_NAMES, table):
+                if key not in infos:  # ("stable" is there already, for every episode)
+                    infos[key] = values
+                    infos[f"_{key}"] = mask
         return infos
 
     def render(self):
@@ -759,7 +713,7 @@ class ExoAdmittanceTuningEnv(gym.Env):
         ep = self._ep
         ep.start(0, ep.scenario[0])
         ep.set_actions(action)
-        ep.advance_one(n_sub=ep.scenario[0].n_steps)
+        ep.advance(n_sub=ep.scenario[0].n_steps)
         info = ep.metrics(0)
         info["params"] = ep.params[0].copy()
         if self.render_mode == "human":

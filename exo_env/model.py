@@ -24,12 +24,15 @@ def pack(scenario: Scenario, weights: Weights) -> np.ndarray:
     e_thigh, e_shank = exo.segments(leg)
     ctrl, straps, sim = scenario.controller, scenario.straps, scenario.sim
     sp = np.zeros(D.N_PARAMS)
-    sp[[D.H_M1, D.H_C1, D.H_I1]] = thigh.mass, thigh.com, thigh.inertia
-    sp[[D.H_M2, D.H_C2, D.H_I2]] = shank.mass, shank.com, shank.inertia
+    # the legs enter the kernels through the constants of their Lagrangians; the exoskeleton's
+    # links turn about the wearer's joints (same thigh length) and carry the rotor inertias
+    sp[D.H_A:D.H_G2 + 1] = D.leg_coefficients(
+        thigh.mass, thigh.com, thigh.inertia, shank.mass, shank.com, shank.inertia,
+        thigh.length, 0.0, 0.0, sim.gravity)
+    sp[D.E_A:D.E_G2 + 1] = D.leg_coefficients(
+        e_thigh.mass, e_thigh.com, e_thigh.inertia, e_shank.mass, e_shank.com, e_shank.inertia,
+        thigh.length, *exo.rotor_inertia, sim.gravity)
     sp[[D.L1, D.L2]] = thigh.length, shank.length
-    sp[[D.E_M1, D.E_C1, D.E_I1]] = e_thigh.mass, e_thigh.com, e_thigh.inertia
-    sp[[D.E_M2, D.E_C2, D.E_I2]] = e_shank.mass, e_shank.com, e_shank.inertia
-    sp[[D.E_JM1, D.E_JM2]] = exo.rotor_inertia
     sp[[D.E_B1, D.E_B2]] = exo.friction
     sp[[D.S_R1, D.S_R2]] = straps.thigh_cuff * thigh.com, straps.shank_cuff * shank.com
     sp[[D.S_K1, D.S_K2]] = straps.stiffness
@@ -99,7 +102,8 @@ def simulate_batch(adm: np.ndarray, packed: PackedScenarios, scen_index=None, ac
     acc = np.empty((n, D.N_METRICS))
     D.start_batch(x, k, status, packed.sp, packed.tables, scen, acc)
     n_max = int(packed.sp[:, D.N_STEPS].max())
-    D.advance_batch(x, k, status, n_max, adm, packed.sp, packed.tables, scen, bool(active), acc)
+    D.advance_batch(x, k, status, n_max, adm, packed.sp, packed.tables, scen, bool(active), acc,
+                    D.new_workspace(n))
     return acc, status
 
 

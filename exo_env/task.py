@@ -14,10 +14,12 @@ array([[  0.1,  50. ],
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
+from numba import njit
 
 from . import dynamics as D
 from .model import PackedScenarios, expand_admittance, simulate_batch, simulate_trace
@@ -47,33 +49,91 @@ def parameter_names(per_joint: bool = False) -> tuple[str, ...]:
     return tuple(f"{p}_{j}" for j in JOINTS for p in PARAM_NAMES) if per_joint else PARAM_NAMES
 
 
-def metrics_from_accumulators(acc: np.ndarray, status: int) -> dict:
-    """Readable metrics of one finished episode from the kernel's accumulators.
+def _metric_layout():
+    """(name, kind, accumulator columns) of every metric, in the order they are reported."""
+    layout = [("J", "value", (D.M_J,)), ("J_error", "sum", (D.M_J_ERR, D.M_J_ERR + 1)),
+              ("J_torque", "sum", (D.M_J_TRQ, D.M_J_TRQ + 1)), ("stable", "status", ()),
+              ("t_end", "value", (D.M_T_END,))]
+    for j, joint in enumerate(JOINTS):
+        layout += [(f"peak_T_int_{joint}", "value", (D.M_MAX_ABS_T + j,)),
+                   (f"min_T_int_{joint}", "value", (D.M_MIN_T + j,)),
+                   (f"max_T_int_{joint}", "value", (D.M_MAX_T + j,)),
+                   (f"rms_T_int_{joint}", "rms", (D.M_SQ_T + j,)),
+                   (f"rms_error_{joint}", "rms", (D.M_SQ_E + j,)),
+                   (f"peak_error_{joint}", "value", (D.M_MAX_ABS_E + j,)),
+                   (f"rms_inner_error_{joint}", "rms", (D.M_SQ_INNER + j,)),
+                   (f"rms_tau_e_{joint}", "rms", (D.M_SQ_TAU + j,)),
+                   (f"peak_torque_rate_{joint}", "root", (D.M_MAX_RATE + j,))]
+    return layout
+
+
+_METRICS = _metric_layout()
+#: The names of the metrics of an episode, in the order they are reported.
+METRIC_NAMES = tuple(name for name, _, _ in _METRICS)
+
+
+def _where(kind, part=0):
+    """(positions in the table, accumulator columns) of the metrics of one kind."""
+    pairs = [(i, cols[part]) for i, (_, k, cols) in enumerate(_METRICS) if k == kind]
+    return np.array([i for i, _ in pairs]), np.array([c for _, c in pairs])
+
+
+_VALUE_AT, _VALUE_COL = _where("value")
+_SUM_AT, _SUM_A = _where("sum", 0)
+_, _SUM_B = _where("sum", 1)
+_RMS_AT, _RMS_COL = _where("rms")
+_ROOT_AT, _ROOT_COL = _where("root")  # kept as a mean square: √ of the largest is the largest √
+_STABLE = METRIC_NAMES.index("stable")
+
+
+def metric_table(acc: np.ndarray, status: np.ndarray, index=None) -> np.ndarray:
+    """The metrics of finished episodes from the kernel's accumulators ``acc`` (m,
+    N_METRICS) and their ``status`` (m,) — or of the rows ``index`` only — as a
+    (rows, len(METRIC_NAMES)) float array (``stable`` as 0 or 1).
 
     ``J`` is integrated with the state (RK4); the split ``J_error`` + ``J_torque``, the RMS
     values and the peaks are sampled at the start of every 1 ms step (left Riemann sums, within
     0.1 % of the integral).
     """
-    t_end = acc[D.M_T_END]
-    duration = max(t_end, 1e-12)
-    m = {
-        "J": float(acc[D.M_J]),
-        "J_error": float(acc[D.M_J_ERR] + acc[D.M_J_ERR + 1]),
-        "J_torque": float(acc[D.M_J_TRQ] + acc[D.M_J_TRQ + 1]),
-        "stable": bool(status != D.FAILED),
-        "t_end": float(t_end),
-    }
-    for j, joint in enumerate(JOINTS):
-        m[f"peak_T_int_{joint}"] = float(acc[D.M_MAX_ABS_T + j])
-        m[f"min_T_int_{joint}"] = float(acc[D.M_MIN_T + j])
-        m[f"max_T_int_{joint}"] = float(acc[D.M_MAX_T + j])
-        m[f"rms_T_int_{joint}"] = float(np.sqrt(acc[D.M_SQ_T + j] / duration))
-        m[f"rms_error_{joint}"] = float(np.sqrt(acc[D.M_SQ_E + j] / duration))
-        m[f"peak_error_{joint}"] = float(acc[D.M_MAX_ABS_E + j])
-        m[f"rms_inner_error_{joint}"] = float(np.sqrt(acc[D.M_SQ_INNER + j] / duration))
-        m[f"rms_tau_e_{joint}"] = float(np.sqrt(acc[D.M_SQ_TAU + j] / duration))
-        m[f"peak_torque_rate_{joint}"] = float(acc[D.M_MAX_RATE + j])
-    return m
+    acc = np.ascontiguousarray(acc, dtype=float)
+    status = np.ascontiguousarray(status, dtype=np.int64)
+    index = np.arange(len(status)) if index is None else np.asarray(index, dtype=np.int64)
+    table = np.empty((len(index), len(METRIC_NAMES)))
+    _metric_rows(acc, status, index, table)
+    return table
+
+
+@njit(cache=True)
+def _metric_rows(acc, status, index, table):
+    """metric_table, compiled: one small call instead of a dozen numpy ones."""
+    for r in range(index.shape[0]):
+        a, row = acc[index[r]], table[r]
+        duration = max(a[D.M_T_END], 1e-12)
+        for i in range(_VALUE_AT.shape[0]):
+            row[_VALUE_AT[i]] = a[_VALUE_COL[i]]
+        for i in range(_SUM_AT.shape[0]):
+            row[_SUM_AT[i]] = a[_SUM_A[i]] + a[_SUM_B[i]]
+        for i in range(_RMS_AT.shape[0]):
+            row[_RMS_AT[i]] = math.sqrt(a[_RMS_COL[i]] / duration)
+        for i in range(_ROOT_AT.shape[0]):
+            row[_ROOT_AT[i]] = math.sqrt(a[_ROOT_COL[i]])
+        row[_STABLE] = 1.0 if status[index[r]] != D.FAILED else 0.0
+
+
+def metric_columns(acc: np.ndarray, status: np.ndarray) -> dict[str, np.ndarray]:
+    """:func:`metric_table` as one array per metric (``stable`` a bool array)."""
+    table = metric_table(acc, status)
+    columns = {name: table[:, i] for i, name in enumerate(METRIC_NAMES)}
+    columns["stable"] = columns["stable"] == 1.0
+    return columns
+
+
+def metrics_from_accumulators(acc: np.ndarray, status: int) -> dict:
+    """The metrics of :func:`metric_table` of one episode, as Python floats and a bool."""
+    row = metric_table(np.asarray(acc)[None, :], np.array([status]))[0].tolist()
+    metrics = dict(zip(METRIC_NAMES, row))
+    metrics["stable"] = metrics["stable"] == 1.0
+    return metrics
 
 
 @dataclass(frozen=True)
@@ -201,7 +261,11 @@ class AdmittanceTask:
         arr, _ = self._validate(P)
         acc, status = self._run(arr)
         s = len(self.scenarios)
-        rows = [metrics_from_accumulators(a, st) for a, st in zip(acc, status)]
+        rows = []
+        for values in metric_table(acc, status).tolist():
+            metrics = dict(zip(METRIC_NAMES, values))
+            metrics["stable"] = metrics["stable"] == 1.0
+            rows.append(metrics)
         if s == 1:
             return rows
         return [rows[i * s:(i + 1) * s] for i in range(arr.shape[0])]

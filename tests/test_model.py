@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from numba import njit
 from scipy.integrate import solve_ivp
 
 import exo_env
@@ -108,9 +109,8 @@ def test_energy_conserved_in_the_compiled_integrator():
     e0 = energy(x)
     acc = np.empty(D.N_METRICS)
     D.reset_metrics(acc)
-    work = np.empty((6, D.N_STATE))
     k, status = D.advance(x, 0, free.n_steps, np.ones(6), sp, table, False, acc,
-                          np.empty((0, D.N_TRACE)), work)
+                          np.empty((0, D.N_TRACE)), D.new_workspace())
     assert status == D.FINISHED and k == free.n_steps
     assert abs(energy(x) - e0) < 1e-6 * abs(e0)
 
@@ -119,7 +119,7 @@ def test_energy_conserved_in_the_compiled_integrator():
 
 def _filter_response(delta_t, m_d, b_d, k_d, t_end):
     def rhs(t, y):
-        return [y[1], D.admittance_acceleration(delta_t(t), y[0], y[1], m_d, b_d, k_d)]
+        return [y[1], D.admittance_acceleration(delta_t(t), y[0], y[1], 1.0 / m_d, b_d, k_d)]
 
     return solve_ivp(rhs, (0, t_end), [0.0, 0.0], rtol=1e-10, atol=1e-12, dense_output=True)
 
@@ -256,6 +256,49 @@ def test_batch_results_do_not_depend_on_batch_composition():
     assert np.array_equal(whole, task(P))
     assert np.array_equal(whole[::-1], task(P[::-1]))
     assert task(P[13]) == whole[13]
+
+
+def test_an_episode_gives_the_same_bits_in_every_lane_of_a_block():
+    """The kernels vectorise over the lanes of a block; a lane in the vector loop, in its
+    scalar remainder, or alone must give the same result to the last bit."""
+    task = exo_env.AdmittanceTask("nominal")
+    rng = np.random.default_rng(3)
+    P = np.exp(rng.uniform(np.log(task.bounds[:, 0]), np.log(task.bounds[:, 1]),
+                           (D.LANES + 3, 3)))
+    alone = task(P[0])
+    for position in range(D.LANES + 3):
+        batch = np.roll(P, position, axis=0)  # P[0] at this position
+        assert task(batch)[position] == alone
+    for size in range(1, 6):  # blocks of a few lanes take the lane-by-lane loops
+        assert task(P[:size])[0] == alone
+
+
+@pytest.mark.parametrize("limit", [1.0, 4.0, 30.0, 1e5])
+def test_vectorisable_sincos_matches_libm(limit):
+    x = np.random.default_rng(0).uniform(-limit, limit, 200_001)
+    x[:6] = [0.0, np.pi / 4, -np.pi / 2, np.pi, 1e-300, -0.0]
+    s, c = np.empty_like(x), np.empty_like(x)
+    _sincos_loop(x, s, c)
+    assert np.abs(s - np.sin(x)).max() < 3e-16
+    assert np.abs(c - np.cos(x)).max() < 3e-16
+    assert s[5] == 0.0 and c[0] == 1.0
+
+
+@njit
+def _sincos_loop(x, s, c):
+    for i in range(x.shape[0]):
+        s[i], c[i] = D.sincos(x[i])
+
+
+def test_leg_coefficients_give_the_textbook_mass_matrix():
+    m1, c1, i1, m2, c2, i2, l1, _, _, g = human_args()
+    q2 = 0.7
+    m11, m12, m22, *_ = D.leg_matrices(m1, c1, i1, m2, c2, i2, l1, 0.2, 0.3, g, 0.1, q2, 0, 0)
+    d = i2 + m2 * c2 ** 2
+    assert m11 == pytest.approx(i1 + m1 * c1 ** 2 + m2 * (l1 ** 2 + 2 * l1 * c2 * np.cos(q2))
+                                + d + 0.2, rel=1e-14)
+    assert m12 == pytest.approx(-(m2 * l1 * c2 * np.cos(q2) + d), rel=1e-14)
+    assert m22 == pytest.approx(d + 0.3, rel=1e-14)
 
 
 def test_per_joint_with_equal_joints_equals_shared_parameters():
