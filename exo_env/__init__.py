@@ -24,7 +24,7 @@ from .params import (
 from .scenarios import SCENARIOS, get_scenario, sample_scenario
 from .task import SEED_BOUNDS, SEED_OPTIMUM, AdmittanceTask, Rollout
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 __all__ = [
     "AdmittanceTask", "Rollout", "Scenario", "Weights", "HumanLeg", "Wearer", "Exoskeleton",

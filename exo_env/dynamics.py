@@ -151,8 +151,8 @@ def _estrin8(z, c):
 @njit(cache=True, inline="always", error_model="numpy")
 def sincos(x):
     """(sin x, cos x) without branches, so that loops over lanes vectorise (libm's do not):
-    x = n·π/2 + r with |r| ≤ π/4, both series in r by Horner's rule, then the quadrant n mod 4
-    swaps and negates them. Absolute error below 3e-16 for |x| < 10⁵."""
+    x = n·π/2 + r with |r| ≤ π/4, both Taylor series in r² (:func:`_estrin8`), then the
+    quadrant n mod 4 swaps and negates them. Absolute error below 3e-16 for |x| < 10⁵."""
     n = np.floor(x * (2.0 / math.pi) + 0.5)
     r = (x - n * _PIO2_HI) - n * _PIO2_LO
     z = r * r
@@ -478,6 +478,14 @@ def _put(block, lane, values, n_fields):
 
 
 @njit(cache=True)
+def _gather(block, rows, index, n_fields, n):
+    """Lane i of ``block`` takes the first ``n_fields`` values of ``rows[index[i]]``."""
+    for f in range(n_fields):
+        for i in range(n):
+            block[f * LANES + i] = rows[index[i], f]
+
+
+@njit(cache=True)
 def _put_admittance(p, lane, adm):
     """The admittance (M_d, B_d, K_d per joint) into a lane's parameters, the mass inverted."""
     for j in range(6):
@@ -501,6 +509,7 @@ def _move_lane(block, src, dst, n_fields):
 _WORK_PARTS = (N_STATE, N_STATE, N_LANE_PARAMS, N_METRICS, 3 * N_REF, N_DX, N_DX, N_DX, N_DX,
                N_STATE)
 WORK_SIZE = LANES * sum(_WORK_PARTS)
+_WORK_ENDS = tuple(LANES * int(end) for end in np.cumsum(_WORK_PARTS))
 
 
 def new_workspace(n_episodes: int = 1) -> np.ndarray:
@@ -512,8 +521,7 @@ def new_workspace(n_episodes: int = 1) -> np.ndarray:
 @njit(cache=True)
 def _block_views(work):
     """The parts of a block workspace, in the order of _WORK_PARTS."""
-    L = LANES
-    o = np.cumsum(np.array(_WORK_PARTS)) * L
+    o = _WORK_ENDS
     return (work[:o[0]], work[o[0]:o[1]], work[o[1]:o[2]], work[o[2]:o[3]], work[o[3]:o[4]],
             work[o[4]:o[5]], work[o[5]:o[6]], work[o[6]:o[7]], work[o[7]:o[8]], work[o[8]:o[9]])
 
@@ -539,19 +547,23 @@ def _advance_block(episodes, x, k, status, n_sub, adm, sp, tables, scen, active,
     lane_stop = np.empty(L, np.int64)  # the step it stops at (n_sub on, or its horizon)
     failed = np.zeros(L, np.bool_)
 
-    n = 0
-    for e in episodes:
-        s = scen[e]
-        _put(bx, n, x[e], N_STATE)
-        _put(bp, n, sp[s], COEF)
-        _put_admittance(bp, n, adm[e])
-        for f in range(N_STATE):
-            bdt[f * L + n] = sp[s, DT]
-        _put(bacc, n, acc[e], N_METRICS)
-        lane_ep[n] = e
-        lane_k[n] = k[e]
-        lane_stop[n] = min(k[e] + n_sub, int(sp[s, N_STEPS]))
-        n += 1
+    n = len(episodes)
+    lane_scen = np.empty(L, np.int64)
+    for i in range(n):
+        e = episodes[i]
+        lane_ep[i] = e
+        lane_scen[i] = scen[e]
+        lane_k[i] = k[e]
+        lane_stop[i] = min(k[e] + n_sub, int(sp[scen[e], N_STEPS]))
+    # field by field, so that the writes into the block are contiguous
+    _gather(bx, x, lane_ep, N_STATE, n)
+    _gather(bp, sp, lane_scen, COEF, n)
+    _gather(bacc, acc, lane_ep, N_METRICS, n)
+    for i in range(n):
+        _put_admittance(bp, i, adm[lane_ep[i]])
+    for f in range(N_STATE):
+        for i in range(n):
+            bdt[f * L + i] = bp[DT * L + i]
     record = trace.shape[0] > 0
     while n > 0:
         for i in range(n):
@@ -748,10 +760,10 @@ def advance_batch(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work)
         _advance_blocks(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work)
 
 
-@njit(cache=True, parallel=True)
-def start_batch(x, k, status, sp, tables, scen, acc):
-    """Put every episode i at the start of scenario ``scen[i]``."""
-    for i in prange(x.shape[0]):
+@njit(cache=True)
+def start_episodes(index, x, k, status, sp, tables, scen, acc):
+    """Put every episode i in ``index`` at the start of scenario ``scen[i]``."""
+    for i in index:
         s = scen[i]
         initial_state(sp[s], tables[s], x[i])
         reset_metrics(acc[i])

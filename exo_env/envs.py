@@ -159,17 +159,19 @@ class _Episodes:
         self._work = D.new_workspace(n)
 
     # --- starting episodes ---------------------------------------------------------------------
-    def start(self, i, scenario: Scenario):
-        """Put episode i at t = 0 of ``scenario``, parameters at the centre of the box."""
-        if scenario is not self.scenario[i]:  # (a restart of the same scenario keeps its slot)
-            self._assign(i, scenario)
-        slot = self.slot[i]
-        D.initial_state(self.sp[slot], self.tables[slot], self.x[i])
-        D.reset_metrics(self.acc[i])
-        self.k[i] = 0
-        self.status[i] = D.RUNNING
-        self.action[i] = 0.0
-        self.adm[i] = self._centre_adm
+    def start(self, index, scenarios):
+        """Put the episodes ``index`` (an int or an array) at t = 0 of their ``scenarios`` (one
+        each, or one for all), parameters at the centre of the box."""
+        index = np.atleast_1d(np.asarray(index, dtype=np.int64))
+        if isinstance(scenarios, Scenario):
+            scenarios = [scenarios] * len(index)
+        for i, scenario in zip(index.tolist(), scenarios):
+            if scenario is not self.scenario[i]:  # (a restart of the same one keeps its slot)
+                self._assign(i, scenario)
+        D.start_episodes(index, self.x, self.k, self.status, self.sp, self.tables, self.slot,
+                         self.acc)
+        self.action[index] = 0.0
+        self.adm[index] = self._centre_adm
 
     def _assign(self, i, scenario: Scenario):
         """Give episode i ``scenario``: check its step count, load it into a bank slot."""
@@ -566,10 +568,11 @@ class ExoAdmittanceVectorEnv(VectorEnv):
             raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with a "
                              f"True entry, got {mask!r}")
         choice = options.get("scenario", self.scenario)
-        for i in np.flatnonzero(mask):
+        index = np.flatnonzero(mask)
+        for i in index.tolist():
             if seeds[i] is not None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
-            self._ep.start(i, _resolve(choice, self._rng(i)))
+        self._ep.start(index, [_resolve(choice, self._rng(i)) for i in index.tolist()])
         self._autoreset[mask] = False
         self._all_reset = all(s is not None for s in self._ep.scenario)
         obs = self._ep.observe()
@@ -585,8 +588,8 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         restart = self._autoreset  # (replaced below, not changed in place)
         rewards, obs = ep.step(actions)
         if restart.any():  # next-step autoreset: these episodes ended at the last step
-            for i in np.flatnonzero(restart):
-                ep.start(i, _resolve(self.scenario, self._rng(i)))
+            index = np.flatnonzero(restart)
+            ep.start(index, [_resolve(self.scenario, self._rng(i)) for i in index.tolist()])
             obs[restart] = ep.observe()[restart]
         terminated = ep.status == D.FAILED
         truncated = ep.status == D.FINISHED

@@ -100,7 +100,7 @@ def simulate_batch(adm: np.ndarray, packed: PackedScenarios, scen_index=None, ac
     k = np.empty(n, np.int64)
     status = np.empty(n, np.int64)
     acc = np.empty((n, D.N_METRICS))
-    D.start_batch(x, k, status, packed.sp, packed.tables, scen, acc)
+    D.start_episodes(np.arange(n), x, k, status, packed.sp, packed.tables, scen, acc)
     n_max = int(packed.sp[:, D.N_STEPS].max())
     D.advance_batch(x, k, status, n_max, adm, packed.sp, packed.tables, scen, bool(active), acc,
                     D.new_workspace(n))
