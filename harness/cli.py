@@ -183,7 +183,7 @@ def _export(args: argparse.Namespace) -> int:
 
     try:
         path = export.export(args.folder, fmt=args.format, out=args.out)
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, export.IdCollision) as exc:
         return _fail(str(exc))
     print(f"exported to {path}")
     return 0

@@ -60,6 +60,34 @@ def check_options(method: str, options: dict[str, Any], pop_size: int) -> None:
         raise MethodError(f"method {method!r}: {exc}") from exc
 
 
+def resolved_options(method: str, options: dict[str, Any], pop_size: int) -> dict[str, Any]:
+    """Every option ``method`` will run with: the given ones over the method's defaults (after
+    its own normalisation). Part of a run's configuration, so that a changed default is a changed
+    run, not a stored result silently reused."""
+    if method == "ppo":
+        from harness import ppo
+
+        return {**ppo.DEFAULTS, **options}
+    import metaheuristics
+
+    optimiser = metaheuristics.make(method, [(0.0, 1.0), (0.0, 1.0)], max_evals=pop_size,
+                                    pop_size=pop_size, seed=0, **options)
+    return _plain(optimiser.options)
+
+
+def _plain(value: Any) -> Any:
+    """JSON-ready copy: numpy scalars and arrays as Python numbers and lists."""
+    if isinstance(value, dict):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    return value
+
+
 @dataclass
 class EvaluationLog:
     """Every evaluation of one run, in order, with the budget enforced."""

@@ -42,7 +42,8 @@ class Outcome:
     folder: Path
 
 
-_COMPARED = ("problem", "method", "options", "budget", "pop_size", "study_seed", "run", "seed")
+_COMPARED = ("problem", "method", "options", "resolved_options", "budget", "pop_size",
+             "checkpoints_per_decade", "study_seed", "run", "seed", "version")
 
 
 def _differences(old: dict[str, Any], new: dict[str, Any]) -> str:

@@ -46,7 +46,7 @@ except ModuleNotFoundError:  # Python 3.10
 
 from harness import methods as methods_mod
 from harness import problems as problems_mod
-from harness import seeding
+from harness import provenance, seeding
 
 STUDIES_DIR = Path(__file__).parent / "studies"
 
@@ -99,12 +99,16 @@ class Study:
     def tasks(self) -> list[dict[str, Any]]:
         """Every run of the study as a self-contained task (see :mod:`harness.worker`)."""
         out = []
+        version = provenance.version()
+        resolved = {m: methods_mod.resolved_options(m, self.options.get(m, {}), self.pop_size)
+                    for m in self.methods}
         for spec in self.problems:
             budget = self.budget_for(spec.name)
             marks = checkpoints(budget, self.checkpoints_per_decade)
             for method in self.methods:
                 for run in range(self.runs):
-                    config = run_config(self, spec, method, run)
+                    config = run_config(self, spec, method, run, resolved=resolved[method],
+                                        version=version)
                     out.append({
                         "study": self.name,
                         "problem": spec.to_dict(),
@@ -121,17 +125,29 @@ class Study:
         return out
 
 
-def run_config(study: Study, spec: problems_mod.ProblemSpec, method: str, run: int) -> dict:
-    """What determines a run's result; a stored run is reused only if this is unchanged."""
+def run_config(study: Study, spec: problems_mod.ProblemSpec, method: str, run: int, *,
+               resolved: dict[str, Any] | None = None, version: str | None = None) -> dict:
+    """What determines a run's result; a stored run is reused only if this is unchanged.
+
+    Besides what the study file says, it holds every option the method runs with, defaults
+    included (``resolved_options``), the resolution of the stored curves, and the toolkit's
+    version: a changed default, or a release whose numbers differ, makes new runs instead of
+    reusing old ones. (The git commit is recorded with each run but not compared: every commit
+    would otherwise discard every stored run.)"""
+    options = dict(study.options.get(method, {}))
     return {
         "problem": {"kind": spec.kind, "options": spec.options},
         "method": method,
-        "options": dict(study.options.get(method, {})),
+        "options": options,
+        "resolved_options": (methods_mod.resolved_options(method, options, study.pop_size)
+                             if resolved is None else resolved),
         "budget": study.budget_for(spec.name),
         "pop_size": study.pop_size,
+        "checkpoints_per_decade": study.checkpoints_per_decade,
         "study_seed": study.seed,
         "run": run,
         "seed": seeding.run_seed(study.seed, spec.name, method, run),
+        "version": provenance.version() if version is None else version,
     }
 
 

@@ -1,0 +1,49 @@
+"""What a stored run is reused for: its configuration includes every option the method runs
+with (defaults too), the curve resolution and the toolkit's version."""
+
+from __future__ import annotations
+
+import pytest
+
+import metaheuristics
+from harness import provenance, runner, study
+from harness.methods import resolved_options
+
+
+def tiny(**extra):
+    data = {"methods": ["izoa", "random"], "problems": ["F8"], "runs": 1, "budget": 60,
+            "pop_size": 10, **extra}
+    return study.from_dict(data, name="tiny")
+
+
+def test_resolved_options_hold_the_defaults_and_the_given_ones():
+    options = resolved_options("izoa", {"levy_scale": "position"}, 10)
+    assert options["levy_scale"] == "position"
+    defaults = metaheuristics.make("izoa", [(0, 1)], max_evals=10, pop_size=10, seed=0).defaults
+    assert set(options) == set(defaults)
+    assert options["spiral_draw"] == defaults["spiral_draw"]
+
+
+def test_a_changed_default_changes_the_configuration(monkeypatch):
+    before = {t["method"]: t["config_hash"] for t in tiny().tasks()}
+    cls = type(metaheuristics.make("izoa", [(0, 1)], max_evals=10, pop_size=10, seed=0))
+    monkeypatch.setattr(cls, "defaults", {**cls.defaults, "levy_scale": "position"})
+    after = {t["method"]: t["config_hash"] for t in tiny().tasks()}
+    assert after["izoa"] != before["izoa"]
+    assert after["random"] == before["random"]
+
+
+def test_version_and_curve_resolution_are_part_of_the_configuration(monkeypatch):
+    task = tiny().tasks()[0]
+    assert task["config"]["version"] == provenance.version()
+    assert tiny(checkpoints_per_decade=5).tasks()[0]["config_hash"] != task["config_hash"]
+    monkeypatch.setattr(provenance, "version", lambda: "99.0")
+    assert tiny().tasks()[0]["config_hash"] != task["config_hash"]
+
+
+def test_runs_of_another_version_are_refused_naming_it(tmp_path, monkeypatch):
+    runner.run_study(tiny(), tmp_path, executor="serial", progress=False, build_report=False)
+    monkeypatch.setattr(provenance, "version", lambda: "99.0")
+    with pytest.raises(runner.ConfigChanged, match="version"):
+        runner.run_study(tiny(), tmp_path, executor="serial", progress=False,
+                         build_report=False)
