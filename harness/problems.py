@@ -8,9 +8,14 @@ Kinds and the names that make them (``python -m harness list`` prints the catalo
 
 ``seed``
     The seed paper's F1-F8 (``metaheuristics.benchmarks``): ``F1`` ... ``F8``. ``F1-shifted``
-    moves the optimum by a seeded random shift inside the box and ``F1-rotated`` also rotates it
-    (the origin-bias check of algorithms.md). Options: ``function``, ``dim``, ``shift``,
-    ``rotate``, ``instance`` (seed of the shift), ``target_tol``.
+    moves the optimum to a random point inside the box and ``F1-rotated`` also rotates the
+    function (the origin-bias check of algorithms.md). The point is instance 1 of the function;
+    ``F1-shifted-i3`` / ``F1-rotated-i3`` pick instance 3 (instances are numbered from 1, as in
+    BBOB). The shift is a fixed function of (function, instance), so ``F1-shifted`` and
+    ``F2-shifted`` are moved to different places and every machine builds the same problem
+    (:func:`metaheuristics.benchmarks.instance_generator`). Options: ``function``, ``dim``,
+    ``shift``, ``rotate``, ``instance`` (which shift; only with ``shift`` or ``rotate``),
+    ``target_tol``.
 ``exo``
     The exoskeleton admittance-tuning task (``exo_env.AdmittanceTask``): ``exo`` (nominal
     scenario), ``exo-<scenario>`` for every scenario in ``exo_env.SCENARIOS``, ``exo-perjoint``
@@ -20,12 +25,20 @@ Kinds and the names that make them (``python -m harness list`` prints the catalo
     The BBOB suite through the optional ``ioh`` package: ``bbob-f<fid>-i<instance>-d<dim>``.
 ``python``
     Your own objective: ``function = "package.module:name"`` and ``bounds = [[lo, hi], ...]``,
-    ``vectorized`` (default true: takes (n, d), returns (n,)), optional ``f_opt``.
+    ``vectorized`` (default true: takes (n, d), returns (n,)), optional ``f_opt``; for a noisy
+    objective, ``noise_free = "package.module:name"`` names the same objective without its noise
+    (same calling convention). Without it, the objective is taken to be deterministic.
 
 Targets (for success rates and evaluations-to-target) exist where the optimum is known:
 ``f_opt + target_tol`` with ``target_tol = 1e-8`` by default; F3 has no target because its noise
 term makes "reaching the optimum" a matter of luck; the exoskeleton task has none (its optimum is
 unknown) unless a ``target`` option gives one.
+
+Noise: a noisy problem (F3, its shifted variants, a ``python`` objective with ``noise_free``)
+carries ``Problem.noise_free``, the objective without the noise. The methods only ever see the
+noisy values; the worker evaluates ``noise_free`` once, at the best point of the run, and stores
+it as ``best_clean`` (see :mod:`harness.worker`), which the statistics compare instead of the
+luckiest noisy draw.
 """
 
 from __future__ import annotations
@@ -46,12 +59,14 @@ KIND_OPTIONS: dict[str, tuple[str, ...]] = {
     "seed": ("function", "dim", "shift", "rotate", "instance", "target_tol", "target"),
     "exo": ("scenario", "per_joint", "weights", "target"),
     "bbob": ("fid", "instance", "dim", "target_tol", "target"),
-    "python": ("function", "bounds", "vectorized", "f_opt", "target_tol", "target"),
+    "python": ("function", "bounds", "vectorized", "f_opt", "noise_free", "target_tol",
+               "target"),
 }
 
 SEED_FUNCTIONS = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8")
 DEFAULT_TARGET_TOL = 1e-8
 _BBOB_NAME = re.compile(r"^bbob-f(\d+)-i(\d+)-d(\d+)$")
+_INSTANCE_SUFFIX = re.compile(r"^i(\d+)$")  # the "i3" of "F1-shifted-i3"
 
 
 class ProblemError(ValueError):
@@ -76,7 +91,13 @@ class ProblemSpec:
 
 @dataclass
 class Problem:
-    """A built problem: ``evaluate(X)`` maps an (n, d) array to n objective values (minimised)."""
+    """A built problem: ``evaluate(X)`` maps an (n, d) array to n objective values (minimised).
+
+    ``noise_free``, set only for a noisy problem, maps (n, d) to the n values without the
+    noise; it is for bookkeeping (the worker's ``best_clean``), never shown to a method, and
+    its evaluations do not count against the budget. ``f_opt`` and ``target`` refer to the
+    noise-free objective.
+    """
 
     name: str
     bounds: np.ndarray
@@ -84,10 +105,16 @@ class Problem:
     f_opt: float | None = None
     target: float | None = None
     description: str = ""
+    noise_free: Any = None
 
     @property
     def dim(self) -> int:
         return int(self.bounds.shape[0])
+
+    @property
+    def noisy(self) -> bool:
+        """Whether the objective is noisy (and ``noise_free`` evaluates it without the noise)."""
+        return self.noise_free is not None
 
 
 # --------------------------------------------------------------------------------------------
@@ -102,8 +129,10 @@ def catalogue() -> dict[str, str]:
     for name in SEED_FUNCTIONS:
         fn = benchmarks.get(name)
         lines[name] = f"seed paper {name}, {fn.dim}-D: {_first_line(fn.description)}"
-    lines["F<n>-shifted"] = "F1 ... F8 with the optimum moved by a seeded shift (origin bias)"
+    lines["F<n>-shifted"] = "F1 ... F8 with the optimum moved to a random point (origin bias)"
     lines["F<n>-rotated"] = "F1 ... F8 shifted and rotated"
+    lines["F<n>-shifted-i<k>"] = ("F<n>-shifted or F<n>-rotated-i<k>: instance k >= 1 of the "
+                                  "shift (without -i<k>: instance 1)")
     try:
         import exo_env
     except ImportError as exc:  # the task is still a name even if its package is broken here
@@ -133,9 +162,12 @@ def resolve(name: str, custom: dict[str, dict[str, Any]] | None = None) -> Probl
         return check(ProblemSpec(name, kind, table))
     if name in SEED_FUNCTIONS:
         return check(ProblemSpec(name, "seed", {"function": name}))
-    base, _, variant = name.partition("-")
+    parts = name.split("-", 2)  # "F1-shifted-i3" -> F1, shifted, i3 (the suffix is optional)
+    base, variant = parts[0], parts[1] if len(parts) > 1 else ""
+    suffix = parts[2] if len(parts) > 2 else None
     if base in SEED_FUNCTIONS and variant in ("shifted", "rotated"):
-        options = {"function": base, "shift": True, "rotate": variant == "rotated", "instance": 1}
+        options = {"function": base, "shift": True, "rotate": variant == "rotated",
+                   "instance": _instance_from_suffix(name, base, variant, suffix)}
         return check(ProblemSpec(name, "seed", options))
     if name == "exo":
         return check(ProblemSpec(name, "exo", {"scenario": "nominal"}))
@@ -151,10 +183,28 @@ def resolve(name: str, custom: dict[str, dict[str, Any]] | None = None) -> Probl
     if match:
         fid, instance, dim = (int(g) for g in match.groups())
         return check(ProblemSpec(name, "bbob", {"fid": fid, "instance": instance, "dim": dim}))
-    choices = [*SEED_FUNCTIONS, "F<n>-shifted", "F<n>-rotated", "exo", "exo-perjoint", "exo-robust"]
+    choices = [*SEED_FUNCTIONS, "F<n>-shifted", "F<n>-rotated", "F<n>-shifted-i<k>",
+               "F<n>-rotated-i<k>", "exo", "exo-perjoint", "exo-robust"]
     choices += [f"exo-{s}" for s in _scenario_names() if s != "nominal"]
     choices += ["bbob-f<fid>-i<instance>-d<dim>", *sorted(custom)]
     raise ProblemError(f"unknown problem {name!r}; valid choices: {_csv(choices)}")
+
+
+def _instance_from_suffix(name: str, base: str, variant: str, suffix: str | None) -> int:
+    """The instance a shifted name asks for: no suffix (instance 1) or ``-i<k>`` with k >= 1."""
+    if suffix is None:
+        return 1
+    match = _INSTANCE_SUFFIX.match(suffix)
+    if match is None or int(match.group(1)) < 1:
+        raise ProblemError(
+            f"problem {name!r}: the instance suffix must be -i<k> with k a positive integer, "
+            f"e.g. {base}-{variant}-i3; got {'-' + suffix!r}"
+        )
+    return int(match.group(1))
+
+
+def _is_positive_int(value: Any) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= 1
 
 
 def check(spec: ProblemSpec) -> ProblemSpec:
@@ -176,6 +226,17 @@ def check(spec: ProblemSpec) -> ProblemSpec:
                 f"{where}: field 'function' is {opts.get('function')!r}; valid choices: "
                 f"{_csv(SEED_FUNCTIONS)}"
             )
+        for key in ("shift", "rotate"):
+            if key in opts and not isinstance(opts[key], bool):
+                raise ProblemError(f"{where}: field {key!r} must be true or false, "
+                                   f"got {opts[key]!r}")
+        if "instance" in opts:
+            if not _is_positive_int(opts["instance"]):
+                raise ProblemError(f"{where}: field 'instance' must be a positive integer "
+                                   f"(instances are numbered from 1), got {opts['instance']!r}")
+            if not (opts.get("shift") or opts.get("rotate")):
+                raise ProblemError(f"{where}: field 'instance' picks a shift, so it needs "
+                                   "shift = true or rotate = true")
     elif spec.kind == "exo":
         scenarios = opts.get("scenario", "nominal")
         names = [scenarios] if isinstance(scenarios, str) else list(scenarios)
@@ -196,13 +257,29 @@ def check(spec: ProblemSpec) -> ProblemSpec:
             if not isinstance(value, int) or value < 1:
                 raise ProblemError(f"{where}: field {key!r} must be a positive integer")
     elif spec.kind == "python":
-        if not isinstance(opts.get("function"), str) or ":" not in opts["function"]:
-            raise ProblemError(f"{where}: field 'function' must be 'package.module:name'")
+        required = ("function", "noise_free") if "noise_free" in opts else ("function",)
+        for key in required:
+            if not isinstance(opts.get(key), str) or ":" not in opts[key]:
+                raise ProblemError(f"{where}: field {key!r} must be 'package.module:name'")
         bounds = np.asarray(opts.get("bounds", []), dtype=float)
         if bounds.ndim != 2 or bounds.shape[1] != 2 or not np.all(bounds[:, 0] < bounds[:, 1]):
             raise ProblemError(
                 f"{where}: field 'bounds' must be [[low, high], ...] with low < high")
     return spec
+
+
+def is_noisy(spec: ProblemSpec) -> bool:
+    """Whether problems built from ``spec`` are noisy, without building the costly kinds.
+
+    The same answer as ``build(spec).noisy``: F3 (and its shifted variants) and a ``python``
+    objective that names a ``noise_free`` counterpart are noisy; the exoskeleton task and the
+    (noiseless) BBOB functions are not.
+    """
+    if spec.kind == "seed":
+        from metaheuristics import benchmarks
+
+        return spec.options.get("function") in benchmarks.NOISY
+    return spec.kind == "python" and "noise_free" in spec.options
 
 
 def _scenario_names() -> tuple[str, ...]:
@@ -246,8 +323,9 @@ def _build_seed(spec: ProblemSpec, noise_seed: int | None) -> Problem:
     fn = benchmarks.get(opts["function"], dim=opts.get("dim"), seed=noise_seed)
     if opts.get("shift") or opts.get("rotate"):
         fn = benchmarks.shifted(fn, int(opts.get("instance", 1)), rotate=bool(opts.get("rotate")))
+    noise_free = fn.noise_free if fn.noisy else None
     f_opt = float(fn.f_opt)
-    tol = opts.get("target_tol", None if opts["function"] == "F3" else DEFAULT_TARGET_TOL)
+    tol = opts.get("target_tol", None if fn.noisy else DEFAULT_TARGET_TOL)
     return Problem(
         name=spec.name,
         bounds=np.asarray(fn.bounds, dtype=float),
@@ -255,6 +333,7 @@ def _build_seed(spec: ProblemSpec, noise_seed: int | None) -> Problem:
         f_opt=f_opt,
         target=_target(opts, f_opt, tol),
         description=_first_line(getattr(fn, "description", "")),
+        noise_free=noise_free,
     )
 
 
@@ -300,17 +379,27 @@ def _build_bbob(spec: ProblemSpec) -> Problem:
 
 
 def _build_python(name: str, opts: dict[str, Any]) -> Problem:
-    module_name, _, attr = opts["function"].partition(":")
-    fn = getattr(importlib.import_module(module_name), attr)
-    if opts.get("vectorized", True):
-        evaluate = fn
-    else:
-        def evaluate(X: np.ndarray) -> np.ndarray:
-            return np.array([fn(x) for x in np.atleast_2d(X)], dtype=float)
+    vectorized = bool(opts.get("vectorized", True))
+    evaluate = _import_objective(opts["function"], vectorized)
+    noise_free = (_import_objective(opts["noise_free"], vectorized) if "noise_free" in opts
+                  else None)
     f_opt = opts.get("f_opt")
     tol = opts.get("target_tol", DEFAULT_TARGET_TOL)
     return Problem(name, np.asarray(opts["bounds"], dtype=float), evaluate, f_opt,
-                   _target(opts, f_opt, tol), opts["function"])
+                   _target(opts, f_opt, tol), opts["function"], noise_free=noise_free)
+
+
+def _import_objective(path: str, vectorized: bool):
+    """``package.module:name`` as a function of (n, d) arrays (row by row if not vectorized)."""
+    module_name, _, attr = path.partition(":")
+    fn = getattr(importlib.import_module(module_name), attr)
+    if vectorized:
+        return fn
+
+    def evaluate(X: np.ndarray) -> np.ndarray:
+        return np.array([fn(x) for x in np.atleast_2d(X)], dtype=float)
+
+    return evaluate
 
 
 def _target(opts: dict[str, Any], f_opt: float | None, tol: float | None) -> float | None:

@@ -7,6 +7,13 @@ time from ``runs.jsonl`` (or, failing that, ``runs.csv`` and ``curves.csv``).
 The figures are drawn from plain-data jobs (:mod:`harness.plots`) handed to ``map_async``: the
 runner passes its executor's, so that the worker processes draw the figures while this process
 computes the statistics; alone, they are drawn here. The files are the same either way.
+
+Noisy problems (F3) are compared on the noise-free value at each run's best point
+(``best_clean``), not on the best noisy value, which mostly measures the luckiest noise draw
+(:mod:`harness.stats`); the report names the value compared on each such problem and shows the
+noisy values beside it. Two exceptions, both stated in the report: the convergence curves are
+the noisy best-so-far (only the final point is evaluated without noise), and the seed's Table 2
+layout sets the seed's F3 numbers beside our *noisy* ones, since that is what the seed reports.
 """
 
 from __future__ import annotations
@@ -46,6 +53,8 @@ def build(folder: str | Path, map_async=None) -> Path:
         reference = "izoa" if "izoa" in methods else methods[0]
 
     usable, failed, refused = stats.split_runs(runs)
+    usable = stats.compared_values(usable)  # adds value / value_of: see harness.stats
+    basis = stats.comparison_basis(usable)
     figures = folder / "figures"
     figures.mkdir(exist_ok=True)
     f_opt = {p: _first_float(runs.loc[runs["problem"] == p, "f_opt"]) for p in problems}
@@ -53,7 +62,7 @@ def build(folder: str | Path, map_async=None) -> Path:
     convergence = {p: figures / f"convergence_{plots.safe_name(p)}.png" for p in problems}
     boxes = figures / "final_values.png"
     jobs = [plots.convergence_job(good_curves, p, methods, f_opt[p]) for p in problems]
-    jobs.append(plots.boxplot_job(usable, problems, methods))
+    jobs.append(plots.boxplot_job(*_final_values(usable, basis, problems), methods))
     drawn = (map_async or in_process)(plots.render, jobs)  # drawn meanwhile, with workers
 
     summary = stats.summary(usable, runs)
@@ -84,9 +93,57 @@ def build(folder: str | Path, map_async=None) -> Path:
         plots.write(path, png)
 
     text = _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried,
-                     board, reference, methods, problems, convergence, boxes, cd, table2)
+                     board, reference, methods, problems, convergence, boxes, cd, table2, basis)
     atomic_write_text(folder / "report.md", text)
     return folder / "report.md"
+
+
+def _final_values(usable: pd.DataFrame, basis: pd.DataFrame,
+                  problems: list[str]) -> tuple[pd.DataFrame, list[str]]:
+    """The box plots' runs and panel names: compared values, panels of noisy problems that are
+    compared on the noise-free value titled "<problem> (noise-free)"."""
+    clean = set(basis.loc[basis["value_of"] == stats.BEST_CLEAN, "problem"])
+    label = {p: f"{p} (noise-free)" for p in clean}
+    frame = usable.assign(best=usable["value"],
+                          problem=usable["problem"].map(lambda p: label.get(p, p)))
+    return frame, [label.get(p, p) for p in problems]
+
+
+def _noise_note(noisy: list[str], value_of: dict, basis: pd.DataFrame) -> str:
+    """The paragraph that says which value is compared on the noisy problems, and why."""
+    clean = [p for p in noisy if value_of.get(p) == stats.BEST_CLEAN]
+    text = ""
+    if clean:
+        text += (f"Noisy problems ({', '.join(clean)}): the value compared is the objective "
+                 "without its noise at each run's best point (`best_clean`), not the best noisy "
+                 "value seen, which mostly measures the run's luckiest noise draw; the noisy "
+                 "values are in the next table and in summary.csv.")
+    missing = basis.set_index("problem")["missing_clean"]
+    for problem in (p for p in noisy if value_of.get(p) != stats.BEST_CLEAN):
+        text += (f"{' ' if text else ''}**{problem} is noisy but compared on its noisy best "
+                 f"value**: {int(missing[problem])} of its runs were stored without the "
+                 "noise-free value (by an older version); re-run them into a fresh folder to "
+                 "compare it fairly.")
+    return text
+
+
+def _noisy_section(noisy: list[str], value_of: dict, summary: pd.DataFrame,
+                   methods: list[str]) -> list[str]:
+    """Noise-free beside noisy mean ± std, per noisy problem and method."""
+    rows = []
+    for problem in noisy:
+        compared = "noise-free" if value_of.get(problem) == stats.BEST_CLEAN else "noisy"
+        for method in methods:
+            sel = summary[(summary["problem"] == problem) & (summary["method"] == method)]
+            if not len(sel) or sel["runs"].iloc[0] == 0:
+                continue
+            r = sel.iloc[0]
+            rows.append([problem, method, compared,
+                         f"{fmt(r['mean'])} ± {fmt(r['std'])}" if compared == "noise-free" else "–",
+                         f"{fmt(r['noisy_mean'])} ± {fmt(r['noisy_std'])}"])
+    return ["Noisy problems, the compared value beside the noisy best value (mean ± std):", "",
+            markdown_table(["problem", "method", "compared", "noise-free at best x",
+                            "noisy best"], rows), ""]
 
 
 def _usable_rows(curves: pd.DataFrame, usable: pd.DataFrame):
@@ -102,7 +159,12 @@ def _usable_rows(curves: pd.DataFrame, usable: pd.DataFrame):
 
 
 def seed_table2(summary: pd.DataFrame, methods: list[str]) -> pd.DataFrame:
-    """The seed's Table 2 layout (best, mean, std per function), its numbers beside ours."""
+    """The seed's Table 2 layout (best, mean, std per function), its numbers beside ours.
+
+    Like for like: on a noisy function (F3) "ours" is the statistic of the noisy best values
+    (``noisy_mean`` ...), because that is what the seed reports: its F3 best of 1.96e-6 is
+    about the lowest of 30 x 18 030 U[0, 1) draws (1 / 540 900), not a noise-free quartic.
+    """
     rows = []
     for function, published in paper.TABLE2.items():
         for statistic, index in (("best", 0), ("mean", 1), ("std", 2)):
@@ -111,7 +173,11 @@ def seed_table2(summary: pd.DataFrame, methods: list[str]) -> pd.DataFrame:
                 if method in published:
                     row[f"{method} (seed)"] = published[method][index]
                 sel = summary[(summary["problem"] == function) & (summary["method"] == method)]
-                row[f"{method} (ours)"] = float(sel[statistic].iloc[0]) if len(sel) else math.nan
+                column = statistic
+                if len(sel) and f"noisy_{statistic}" in sel and \
+                        not math.isnan(float(sel[f"noisy_{statistic}"].iloc[0])):
+                    column = f"noisy_{statistic}"
+                row[f"{method} (ours)"] = float(sel[column].iloc[0]) if len(sel) else math.nan
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -181,7 +247,7 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
 
 
 def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried, board,
-              reference, methods, problems, convergence, boxes, cd, table2) -> str:
+              reference, methods, problems, convergence, boxes, cd, table2, basis) -> str:
     name = settings.get("name", folder.name)
     out = [f"# Study `{name}`", ""]
     if settings.get("description"):
@@ -217,15 +283,21 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
                 for r in refused.head(20).itertuples()]
         out += [markdown_table(["problem", "method", "run", "evaluations", "budget"], rows), ""]
 
+    value_of = dict(zip(basis["problem"], basis["value_of"]))
+    noisy_set = set(basis.loc[basis["noisy"], "problem"])
+    noisy = [p for p in problems if p in noisy_set]
     out += ["## Final best value per problem", "",
             f"Mean ± std over runs; the mark compares each method with the reference "
             f"(`{reference}`): **+** significantly better, **−** significantly worse, **=** no "
             "significant difference (two-sided Wilcoxon rank-sum, Holm-corrected across problems, "
             "α = 0.05).", ""]
+    if noisy:
+        out += [_noise_note(noisy, value_of, basis), ""]
     marks = {(r.problem, r.method): r.mark for r in pairs.itertuples()}
     rows = []
     for problem in problems:
-        row = [problem]
+        row = [f"{problem} (noise-free)" if value_of.get(problem) == stats.BEST_CLEAN
+               else problem]
         for method in methods:
             sel = summary[(summary["problem"] == problem) & (summary["method"] == method)]
             if not len(sel) or sel["runs"].iloc[0] == 0:
@@ -244,6 +316,8 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
                        (f"{rec['wins'].iloc[0]}/{rec['ties'].iloc[0]}/{rec['losses'].iloc[0]}"
                         if len(rec) else "–"))
     out += [markdown_table(["problem", *methods], rows + [wtl_row]), ""]
+    if noisy:
+        out += _noisy_section(noisy, value_of, summary, methods)
 
     detail = summary[["problem", "method", "runs", "best", "median", "worst", "success_rate",
                       "mean_evals_to_target", "ert"]]
@@ -258,7 +332,8 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
 
     out += ["## Ranking", ""]
     if not math.isnan(fried["p_value"]):
-        out += [f"Friedman test over {len(fried['problems'])} problems on the mean best values: "
+        out += [f"Friedman test over {len(fried['problems'])} problems on the mean values of "
+                "the table above (noise-free on noisy problems): "
                 f"χ² = {fmt(fried['statistic'])}, p = {fmt(fried['p_value'])}. Post-hoc: Nemenyi.",
                 ""]
     elif fried["note"]:
@@ -278,23 +353,33 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
     if table2 is not None:
         out += ["## The seed paper's Table 2 beside ours", "",
                 f"Published numbers: {paper.CITATION} (30 runs, population 30, 300 iterations = "
-                "18 030 evaluations). \"ours\" is this study's result with the same budget.", ""]
+                "18 030 evaluations). \"ours\" is this study's result with the same budget; on "
+                "F3, as in the seed, it is the *noisy* best value (the noise-free values are in "
+                "the tables above).", ""]
         cols = [c for c in table2.columns if c not in ("function", "statistic")]
         rows = [[r["function"], r["statistic"], *[fmt(r[c]) for c in cols]]
                 for r in table2.to_dict("records")]
         out += [markdown_table(["F", "", *cols], rows), ""]
 
-    out += ["## Figures", "", f"![final values]({boxes.relative_to(folder).as_posix()})", ""]
+    out += ["## Figures", ""]
+    if noisy:
+        out += [f"On noisy problems ({', '.join(noisy)}) the final values are the compared ones "
+                "(noise-free where the table says so) but the convergence curves are the noisy "
+                "best-so-far, the values the methods saw.", ""]
+    out += [f"![final values]({boxes.relative_to(folder).as_posix()})", ""]
     for problem, path in convergence.items():
         out += [f"![convergence on {problem}]({path.relative_to(folder).as_posix()})", ""]
 
     out += ["## Files", "",
             "- `runs.csv`: one row per run (seed, evaluations used, best value and point, "
-            "status and error, wall time, version, commit); `runs.jsonl` is the store it is "
-            "built from.",
+            "status and error, wall time, version, commit; `noisy`, and `best_clean`: the "
+            "objective without noise at the best point, equal to `best` on deterministic "
+            "problems); `runs.jsonl` is the store it is built from.",
             "- `curves.csv`: best-so-far at log-spaced evaluation checkpoints and at the budget.",
-            "- `summary.csv`, `tests.csv` (section column: pairwise, wtl, friedman, rank, "
-            "posthoc), `leaderboard.csv`" + (", `paper_table2.csv`" if table2 is not None else "")
+            "- `summary.csv` (`value_of` names the value its mean ... worst describe; "
+            "`noisy_mean` ... `noisy_worst` are those of the noisy best on noisy problems), "
+            "`tests.csv` (section column: pairwise, wtl, friedman, rank, posthoc), "
+            "`leaderboard.csv`" + (", `paper_table2.csv`" if table2 is not None else "")
             + ".",
             "- Rebuild with `python -m harness report DIR` (DIR: this folder); export for "
             "IOHanalyzer with `python -m harness export DIR --format iohprofiler`.", ""]

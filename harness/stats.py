@@ -4,17 +4,25 @@ Definitions (also printed in report.md):
 
 - A run is *usable* if it finished (status "ok") and used exactly its budget; a run that used a
   different number of evaluations is *refused*: it is listed, never compared.
-- Per problem x method: mean, std (ddof = 1), best, median and worst of the final best values;
-  the success rate (final best <= target) and, where a target exists, the mean evaluations to
-  reach it over the successful runs and the expected running time
-  ERT = (sum of evaluations to target, or the budget for unsuccessful runs) / successes.
+- The value compared for each run (``value``, with ``value_of`` naming it) is its final best
+  value ``best``, except on a noisy problem (F3), where it is ``best_clean``: the objective
+  without the noise at the run's best point. A noisy best is mostly the run's luckiest noise
+  draw, so ranking methods on it ranks their luck. A noisy problem some of whose usable runs
+  lack ``best_clean`` (stored by an older version) is compared on ``best`` for every run, so
+  that one problem is never judged on two measures; :func:`comparison_basis` says so.
+- Per problem x method: mean, std (ddof = 1), best, median and worst of the compared values;
+  on noisy problems also ``noisy_mean`` ... ``noisy_worst``, the same of the noisy ``best``
+  (what the seed paper reports). The success rate (final best <= target) and, where a target
+  exists, the mean evaluations to reach it over the successful runs and the expected running
+  time ERT = (sum of evaluations to target, or the budget for unsuccessful runs) / successes;
+  these use the values the method saw (``best``, ``evals_to_target``), noisy or not.
 - Per problem, each method against the reference: two-sided Wilcoxon rank-sum test
   (``scipy.stats.mannwhitneyu``), p-values Holm-corrected across problems for each method
   (``statsmodels.stats.multitest.multipletests``); the Vargha-Delaney effect size
   A12 = P(method's value < reference's) + P(equal)/2, so A12 > 0.5 means the method is better;
   the mark is "+" (method significantly better than the reference), "-" (significantly worse) or
   "=" (no significant difference), at alpha = 0.05. W/T/L count the +, = and - of a method.
-- Friedman test over problems (blocks) on each method's mean best value
+- Friedman test over problems (blocks) on each method's mean compared value
   (``scipy.stats.friedmanchisquare``), average ranks (1 = best), and the Nemenyi post-hoc test
   (``scikit_posthocs.posthoc_nemenyi_friedman``). Only problems on which every method has usable
   runs take part.
@@ -39,10 +47,63 @@ def split_runs(runs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataF
     return runs[ok & exact].copy(), runs[~ok].copy(), runs[ok & ~exact].copy()
 
 
+BEST, BEST_CLEAN = "best", "best_clean"  # the two values ``value_of`` can name
+
+
+def comparison_basis(usable: pd.DataFrame) -> pd.DataFrame:
+    """Per problem: ``noisy``, ``value_of`` (the record field compared: "best" or "best_clean")
+    and ``missing_clean`` (usable runs of a noisy problem without a ``best_clean``).
+
+    Works on any frame with ``problem`` and ``best``; missing ``noisy`` / ``best_clean`` columns
+    (hand-made frames, old runs.csv files) mean deterministic problems.
+    """
+    noisy = _flags(usable["noisy"]) if "noisy" in usable else np.zeros(len(usable), bool)
+    clean = _floats(usable, BEST_CLEAN)
+    frame = pd.DataFrame({"problem": usable["problem"].to_numpy(), "noisy": noisy,
+                          "missing": noisy & np.isnan(clean)})
+    basis = frame.groupby("problem", sort=False).agg(noisy=("noisy", "any"),
+                                                      missing_clean=("missing", "sum"))
+    basis["value_of"] = np.where(basis["noisy"] & (basis["missing_clean"] == 0), BEST_CLEAN, BEST)
+    basis["missing_clean"] = basis["missing_clean"].astype(int)
+    return basis.reset_index()[["problem", "noisy", "value_of", "missing_clean"]]
+
+
+def compared_values(usable: pd.DataFrame) -> pd.DataFrame:
+    """``usable`` with the columns ``value`` (the number compared) and ``value_of`` (its name).
+
+    Idempotent: a frame that already has ``value`` is returned as it is.
+    """
+    if "value" in usable.columns:
+        return usable
+    basis = comparison_basis(usable).set_index("problem")["value_of"]
+    value_of = usable["problem"].map(basis).to_numpy()
+    value = np.where(value_of == BEST_CLEAN, _floats(usable, BEST_CLEAN), _floats(usable, BEST))
+    return usable.assign(value=value, value_of=value_of)
+
+
+def _flags(series: pd.Series) -> np.ndarray:
+    """Booleans from a column that may hold bools, "True"/"False" strings or blanks (False)."""
+    if series.dtype == bool:
+        return series.to_numpy()
+    return series.map(lambda v: str(v).strip().lower() == "true").to_numpy(dtype=bool)
+
+
+def _floats(frame: pd.DataFrame, column: str) -> np.ndarray:
+    """A numeric column as floats, NaN where absent or blank."""
+    if column not in frame.columns:
+        return np.full(len(frame), math.nan)
+    return pd.to_numeric(frame[column], errors="coerce").to_numpy(dtype=float)
+
+
 def summary(usable: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
+    """One row per problem x method: the statistics of the module docstring."""
+    usable = compared_values(usable)
     rows = []
     positions = usable.groupby(["problem", "method"], sort=False).indices
     none = np.empty(0, dtype=np.intp)
+    u_value = usable["value"].to_numpy(dtype=float)
+    u_value_of = dict(zip(usable["problem"], usable["value_of"]))
+    noisy_problem = comparison_basis(usable).set_index("problem")["noisy"].to_dict()
     u_best = usable["best"].to_numpy(dtype=float)
     u_hit = usable["evals_to_target"].to_numpy(dtype=float)
     u_budget = usable["budget"].to_numpy(dtype=float)
@@ -58,9 +119,11 @@ def summary(usable: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
             "problem": problem, "method": method, "runs": len(sel), "failed": failed,
             "refused": int(len(where) - len(sel) - failed),
             "budget": _first_value(r_budget[where]),
-            "mean": _stat(np.mean, best), "std": _stat(lambda b: np.std(b, ddof=1), best, 2),
-            "best": _stat(np.min, best), "median": _stat(np.median, best),
-            "worst": _stat(np.max, best), "target": target,
+            "value_of": u_value_of.get(problem, BEST),
+            **_five(u_value[sel]),
+            **{f"noisy_{k}": v
+               for k, v in _five(best if noisy_problem.get(problem) else ()).items()},
+            "target": target,
             "success_rate": math.nan, "mean_evals_to_target": math.nan, "ert": math.nan,
         }
         if not math.isnan(target) and len(sel):
@@ -75,6 +138,14 @@ def summary(usable: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def _five(values) -> dict[str, float]:
+    """mean, std (ddof = 1), best (min), median and worst (max); NaN where undefined."""
+    values = np.asarray(values, dtype=float)
+    return {"mean": _stat(np.mean, values), "std": _stat(lambda b: np.std(b, ddof=1), values, 2),
+            "best": _stat(np.min, values), "median": _stat(np.median, values),
+            "worst": _stat(np.max, values)}
+
+
 def vargha_delaney(method: np.ndarray, reference: np.ndarray) -> float:
     """A12: probability that a method run beats (is lower than) a reference run, ties half."""
     from scipy.stats import mannwhitneyu
@@ -84,16 +155,18 @@ def vargha_delaney(method: np.ndarray, reference: np.ndarray) -> float:
 
 
 def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.DataFrame:
-    """Each method against the reference on each problem (rank-sum, Holm, A12, mark)."""
+    """Each method against the reference on each problem (rank-sum, Holm, A12, mark), on the
+    compared values (noise-free on noisy problems: :func:`compared_values`)."""
     from statsmodels.stats.multitest import multipletests
 
+    usable = compared_values(usable)
     rows, samples = [], []
     for problem, sel in usable.groupby("problem", sort=False):
-        ref = sel.loc[sel["method"] == reference, "best"].astype(float).to_numpy()
+        ref = sel.loc[sel["method"] == reference, "value"].astype(float).to_numpy()
         for method, group in sel.groupby("method", sort=False):
             if method == reference:
                 continue
-            values = group["best"].astype(float).to_numpy()
+            values = group["value"].astype(float).to_numpy()
             samples.append((values, ref))
             rows.append({"problem": problem, "method": method, "reference": reference,
                          "n": len(values), "n_reference": len(ref)})
@@ -190,9 +263,9 @@ def win_tie_loss(pairs: pd.DataFrame) -> pd.DataFrame:
 
 
 def mean_matrix(usable: pd.DataFrame, methods: list[str] | None = None) -> pd.DataFrame:
-    """Problems x methods of mean best values, complete rows only (the Friedman blocks)."""
-    matrix = usable.assign(best=usable["best"].astype(float)).pivot_table(
-        index="problem", columns="method", values="best", aggfunc="mean", sort=False)
+    """Problems x methods of mean compared values, complete rows only (the Friedman blocks)."""
+    matrix = compared_values(usable).pivot_table(
+        index="problem", columns="method", values="value", aggfunc="mean", sort=False)
     if methods is not None:
         matrix = matrix.reindex(columns=[m for m in methods if m in matrix.columns])
     return matrix.dropna(axis=0, how="any")
@@ -263,9 +336,10 @@ def tests_table(pairs: pd.DataFrame, wtl: pd.DataFrame, fried: dict,
 
 def leaderboard(usable: pd.DataFrame, wtl: pd.DataFrame, fried: dict, methods: list[str],
                 reference: str, settings: dict) -> pd.DataFrame:
-    """Methods by Friedman average rank, with W/T/L, mean best per problem and the settings."""
-    means = usable.assign(best=usable["best"].astype(float)).pivot_table(
-        index="method", columns="problem", values="best", aggfunc="mean", sort=False)
+    """Methods by Friedman average rank, with W/T/L, the mean compared value per problem
+    (``mean:<problem>``; noise-free on noisy problems) and the settings."""
+    means = compared_values(usable).pivot_table(
+        index="method", columns="problem", values="value", aggfunc="mean", sort=False)
     ranks = fried["ranks"]
     order = sorted(methods, key=lambda m: (ranks.get(m, math.inf), methods.index(m)))
     rows = []

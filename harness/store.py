@@ -10,6 +10,11 @@ tables never hold a duplicate.
 Everything else is derived from ``runs.jsonl`` and written atomically (temporary file, then
 ``os.replace``): ``runs.csv`` and ``curves.csv`` here, the statistics and figures by
 :mod:`harness.report`. ``study.json`` holds the settings of the last ``run`` into the folder.
+
+Records written by older versions lack ``best_clean`` and ``noisy`` (see :mod:`harness.worker`)
+and still load: ``best_clean`` stays empty, and ``noisy`` is inferred from the run's problem spec
+(:func:`harness.problems.is_noisy`), so that the report can say that such an F3 run could only be
+compared on its noisy best.
 """
 
 from __future__ import annotations
@@ -26,8 +31,8 @@ import pandas as pd
 
 RUN_COLUMNS = [
     "study", "problem", "method", "run", "seed", "budget", "evaluations", "best", "best_x",
-    "status", "error", "wall_time_s", "pop_size", "dim", "target", "f_opt", "evals_to_target",
-    "options", "config_hash", "version", "commit", "timestamp",
+    "best_clean", "noisy", "status", "error", "wall_time_s", "pop_size", "dim", "target",
+    "f_opt", "evals_to_target", "options", "config_hash", "version", "commit", "timestamp",
 ]
 CURVE_COLUMNS = ["study", "problem", "method", "run", "evaluations", "best"]
 DERIVED = ["runs.csv", "curves.csv", "summary.csv", "tests.csv", "leaderboard.csv",
@@ -164,6 +169,8 @@ def tables(records: list[dict[str, Any]]) -> tuple[pd.DataFrame, pd.DataFrame]:
         problem, method, run = key_of(rec)
         row = {col: rec.get(col) for col in RUN_COLUMNS}
         row.update(problem=problem, options=json.dumps(rec.get("options", {}), sort_keys=True))
+        if row["noisy"] is None:  # a record from before the field existed
+            row["noisy"] = _noisy_from_spec(rec.get("problem"))
         rows.append(row)
         for evals, best in zip(rec.get("curve_evals", []), rec.get("curve_best", [])):
             curve_rows.append({"study": rec.get("study"), "problem": problem, "method": method,
@@ -171,6 +178,18 @@ def tables(records: list[dict[str, Any]]) -> tuple[pd.DataFrame, pd.DataFrame]:
     runs = pd.DataFrame(rows, columns=RUN_COLUMNS)
     curves = pd.DataFrame(curve_rows, columns=CURVE_COLUMNS)
     return runs, curves
+
+
+def _noisy_from_spec(spec: Any) -> bool:
+    """Whether the problem of an old record (which lacks ``noisy``) is noisy, from its spec."""
+    from harness import problems
+
+    if not isinstance(spec, dict):
+        return False
+    try:
+        return problems.is_noisy(problems.ProblemSpec(**spec))
+    except (TypeError, ValueError):  # an odd old spec: nothing known about noise
+        return False
 
 
 def read_runs(folder: str | os.PathLike) -> tuple[pd.DataFrame, pd.DataFrame]:

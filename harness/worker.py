@@ -7,6 +7,22 @@ problem from its spec (the exoskeleton task once per process, see :func:`harness
 
 An exception raised by the objective or the method does not escape: the run is recorded as failed
 with the error and the evaluations it had used, so nothing is silently dropped.
+
+What a record holds about the result:
+
+``best``, ``best_x``
+    The lowest value the method was shown and the point it was shown at: the run's answer.
+``noisy``, ``best_clean``
+    Whether the objective is noisy (F3, say), and the objective *without* its noise at
+    ``best_x``. On a noisy problem ``best`` is mostly the luckiest noise draw of the run (the
+    point was chosen because its draw was low), so ``best_clean`` is what says how good the
+    answer is, and what :mod:`harness.stats` compares on noisy problems. It is evaluated once,
+    after the run, outside the budget. On a deterministic problem it equals ``best``; it is
+    NaN for a run that never evaluated anything. Records written before these fields existed
+    lack them: the store infers ``noisy`` from the problem spec, and a noisy problem with such
+    runs is compared on ``best`` (see :func:`harness.stats.comparison_basis`).
+``curve_best``, ``evals_to_target``
+    From the values the method was shown (noisy ones, on a noisy problem).
 """
 
 from __future__ import annotations
@@ -46,6 +62,7 @@ def failed_record(task: dict[str, Any], error: str) -> dict[str, Any]:
     """The record of a run that never returned (its worker died too often, say)."""
     record = {key: value for key, value in task.items() if key != "checkpoints"}
     record.update(status="failed", error=error, evaluations=0, best=float("nan"), best_x="[]",
+                  best_clean=float("nan"), noisy=_spec_is_noisy(task),
                   evals_to_target=float("nan"), target=float("nan"), f_opt=float("nan"), dim=0,
                   wall_time_s=0.0, curve_evals=[], curve_best=[])
     record["timestamp"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
@@ -62,7 +79,7 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         spec = problems.ProblemSpec(**task["problem"])
         problem = problems.build(spec, noise_seed=seeding.child_seed(task["seed"], 1))
         record.update(dim=problem.dim, target=_nan_if_none(problem.target),
-                      f_opt=_nan_if_none(problem.f_opt))
+                      f_opt=_nan_if_none(problem.f_opt), noisy=problem.noisy)
         log = methods.EvaluationLog(problem.evaluate, int(task["budget"]))
         start = time.perf_counter()
         methods.run(task["method"], log, problem.bounds, pop_size=int(task["pop_size"]),
@@ -77,6 +94,16 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         record["evaluations"] = int(log.evaluations)
         record["best"] = float(log.best)
         record["best_x"] = json.dumps([float(v) for v in log.best_x])
+        record["best_clean"] = record["best"]
+        if problem.noisy:
+            try:
+                record["best_clean"] = noise_free_value(problem, log.best_x)
+            except Exception as exc:  # a broken noise_free: the run cannot be judged
+                record["best_clean"] = float("nan")
+                if record["status"] == "ok":  # else keep the error that stopped the run
+                    record.update(status="failed",
+                                  error=f"noise-free evaluation: {type(exc).__name__}: {exc}",
+                                  traceback=traceback.format_exc(limit=8))
         evals = [c for c in task["checkpoints"] if c <= log.evaluations]
         record["curve_evals"] = evals
         record["curve_best"] = [float(trace[c - 1]) for c in evals]
@@ -86,6 +113,22 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
                 record["evals_to_target"] = int(hits[0]) + 1
     record["timestamp"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     return record
+
+
+def noise_free_value(problem: problems.Problem, x: np.ndarray) -> float:
+    """The objective of a noisy ``problem`` without its noise, at the one point ``x``."""
+    values = np.asarray(problem.noise_free(np.atleast_2d(np.asarray(x, dtype=float))),
+                        dtype=float).reshape(-1)
+    if values.shape != (1,):
+        raise ValueError(f"noise_free returned {values.size} values for 1 point")
+    return float(values[0])
+
+
+def _spec_is_noisy(task: dict[str, Any]) -> bool:
+    try:
+        return problems.is_noisy(problems.ProblemSpec(**task["problem"]))
+    except (KeyError, TypeError, ValueError):  # a malformed task: its failure says why
+        return False
 
 
 def _nan_if_none(value):

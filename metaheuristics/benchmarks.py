@@ -20,24 +20,36 @@ F1-F6 scale to any dimension (default 30). Every function takes X of shape (n, d
 (n,), or x of shape (d,) and returns a float. F3's noise U[0, 1) comes from a generator seeded
 by ``get(..., seed=...)``, so runs reproduce.
 
-F1-F6 have their optimum at the centre of the box, where operators of the form x + r(P - I x)
-or A x, which contract toward the origin, find it for free (Kudela, Nature Machine
-Intelligence 4, 2022). ``shifted`` moves the optimum to a seeded random point (and optionally
-rotates the function) for a fair comparison.
+Noise. F3 is the only noisy function: ``fn.noisy`` says so, and ``fn.noise_free`` is the same
+function without the noise term (for every other function, ``fn.noise_free`` is ``fn`` itself).
+An optimiser ranks points by the noisy value, so the best value it has seen is mostly its
+luckiest noise draw; ``fn.noise_free(best_x)`` is how good the point it returns really is.
+Evaluating ``noise_free`` does not advance the noise generator.
+
+Shifts. F1-F6 have their optimum at the centre of the box, where operators of the form
+x + r(P - I x) or A x, which contract toward the origin, find it for free (Kudela, Nature
+Machine Intelligence 4, 2022). ``shifted(fn, instance)`` moves the optimum to a random point
+(and optionally rotates the function) for a fair comparison; the point and rotation are a
+fixed function of (``fn.name``, ``instance``), so F1 and F2 of one instance are moved to
+different places, and every instance of every function is the same on every machine.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import numbers
+import warnings
 from collections.abc import Callable
 
 import numpy as np
 
 from .base import as_generator
 
-__all__ = ["NAMES", "BenchmarkFunction", "get", "shifted"]
+__all__ = ["NAMES", "NOISY", "BenchmarkFunction", "get", "instance_generator", "shifted"]
 
 NAMES = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8")
+NOISY = ("F3",)  # the functions whose value has a noise term (``fn.noisy``)
 
 DEFAULT_DIM = 30
 
@@ -75,6 +87,12 @@ class BenchmarkFunction:
     """A test function with its box, optimum and a one-line description.
 
     ``fn(X)`` with X (n, d) returns an array (n,); ``fn(x)`` with x (d,) returns a float.
+
+    ``noise_free`` is the function without its noise term, a ``BenchmarkFunction`` with the
+    same box and optimum (``f_opt`` and ``x_opt`` always describe the noise-free function). It
+    is ``self`` for a deterministic function, so ``fn.noise_free(x)`` is always the value
+    without noise; ``noisy`` tells the two cases apart. Pass ``noise_free_evaluate`` (the
+    formula without the noise, same calling convention as ``evaluate``) to make a noisy one.
     """
 
     def __init__(
@@ -87,6 +105,7 @@ class BenchmarkFunction:
         description: str,
         *,
         minimum_holds_outside_box: bool = True,
+        noise_free_evaluate: Callable[[np.ndarray], np.ndarray] | None = None,
     ) -> None:
         self.name = name
         self.bounds = np.array(bounds, dtype=float)
@@ -99,6 +118,22 @@ class BenchmarkFunction:
         # ``shifted`` needs to know, because a shift maps part of the box outside.
         self.minimum_holds_outside_box = minimum_holds_outside_box
         self._evaluate = evaluate
+        self.noise_free: BenchmarkFunction = self
+        if noise_free_evaluate is not None:
+            self.noise_free = BenchmarkFunction(
+                name,
+                noise_free_evaluate,
+                self.bounds,
+                f_opt,
+                self.x_opt,
+                f"{description}; noise-free: without the noise term",
+                minimum_holds_outside_box=minimum_holds_outside_box,
+            )
+
+    @property
+    def noisy(self) -> bool:
+        """Whether ``fn(x)`` adds random noise (then ``fn.noise_free`` is a separate function)."""
+        return self.noise_free is not self
 
     def __call__(self, X: np.ndarray) -> np.ndarray | float:
         X = np.asarray(X, dtype=float)
@@ -112,7 +147,8 @@ class BenchmarkFunction:
         )
 
     def __repr__(self) -> str:
-        return f"<BenchmarkFunction {self.name} dim={self.dim}: {self.description}>"
+        noisy = " noisy" if self.noisy else ""
+        return f"<BenchmarkFunction {self.name} dim={self.dim}{noisy}: {self.description}>"
 
 
 # --- the formulas, vectorised over rows --------------------------------------------------------
@@ -183,7 +219,7 @@ def get(
     """The seed's function ``name`` ("F1".."F8").
 
     ``dim`` only for the scalable F1-F6 (default 30); F7 is 2-D and F8 4-D. ``seed`` seeds
-    F3's noise generator (ignored by the others).
+    F3's noise generator (ignored by the others); F3's ``noise_free`` is the bare quartic.
     """
     key = name.upper() if isinstance(name, str) else name
     if key not in _TABLE:
@@ -203,6 +239,7 @@ def get(
     x_opt = np.zeros(dim)
     f_opt = 0.0
     evaluate = formula
+    noise_free = None
     holds_outside = True
     if key == "F3":
         noise = as_generator(seed)
@@ -210,6 +247,7 @@ def get(
         def evaluate(X: np.ndarray) -> np.ndarray:
             return _quartic(X) + noise.random(len(X))
 
+        noise_free = _quartic
     elif key == "F4":
         x_opt = np.full(dim, SCHWEFEL_X)
         f_opt = SCHWEFEL_F_PER_DIM * dim
@@ -220,24 +258,61 @@ def get(
         x_opt, f_opt = np.array(KOWALIK_X), KOWALIK_F
         holds_outside = False
     return BenchmarkFunction(
-        key, evaluate, bounds, f_opt, x_opt, description, minimum_holds_outside_box=holds_outside
+        key,
+        evaluate,
+        bounds,
+        f_opt,
+        x_opt,
+        description,
+        minimum_holds_outside_box=holds_outside,
+        noise_free_evaluate=noise_free,
     )
+
+
+# The text hashed with a function's name to seed its shifts. Changing it (or the derivation in
+# ``instance_generator``) changes every shifted problem, so stored results would no longer match.
+_SHIFT_KEY = "metaheuristics.benchmarks.shifted:"
+
+
+def instance_generator(name: str, instance: int) -> np.random.Generator:
+    """The random generator of instance ``instance`` of the shifted function called ``name``.
+
+    Seeded by ``numpy.random.SeedSequence([h, instance])``, h the first 128 bits of the
+    SHA-256 of ``_SHIFT_KEY + name`` (Python's ``hash`` is randomised per process, so it is
+    never used). Distinct (name, instance) pairs give independent streams: F1 and F2 of the
+    same instance are shifted independently, and a name's instances differ from each other.
+    """
+    if isinstance(instance, bool) or not isinstance(instance, numbers.Integral) or instance < 0:
+        raise ValueError(f"instance must be a non-negative integer, got {instance!r}")
+    digest = hashlib.sha256((_SHIFT_KEY + name).encode("utf-8")).digest()
+    entropy = [int.from_bytes(digest[:16], "little"), int(instance)]
+    return np.random.default_rng(np.random.SeedSequence(entropy))
 
 
 def shifted(
     fn: BenchmarkFunction,
-    seed: int | np.random.Generator | None,
+    instance: int | np.random.Generator | None = None,
     *,
     rotate: bool = False,
     margin: float = 0.1,
+    seed: int | np.random.Generator | None = None,
 ) -> BenchmarkFunction:
-    """``fn`` with its optimum moved to a seeded random point of the box (optionally rotated).
+    """``fn`` with its optimum moved to a random point of the box (optionally rotated).
+
+    ``instance`` (default 1) picks the point: an integer >= 0 gives the same point and rotation
+    on every call and machine, derived from ``fn.name`` and the instance by
+    :func:`instance_generator`, so different functions are moved differently. A
+    ``numpy.random.Generator`` is drawn from as it is (the caller owns that stream; the name
+    plays no part). ``seed`` is the former name of ``instance``, still accepted with a
+    DeprecationWarning.
 
     The new optimum o is uniform in the box shrunk by ``margin`` of its width on each side
     (CEC-style: an optimum on the boundary would favour algorithms that clip). The new
     function is g(x) = fn(x_opt + Q (x - o)), Q the identity or, with ``rotate``, a random
-    orthogonal matrix (Haar, QR of a Gaussian matrix); g has the same box and f_opt, and its
-    x_opt is o (g(o) = fn(x_opt) exactly).
+    orthogonal matrix (Haar, QR of a Gaussian matrix, drawn after o, so the shifted and the
+    rotated variant of one instance share o); g has the same box and f_opt, and its x_opt is o
+    (g(o) = fn(x_opt) exactly). A noisy ``fn`` gives a noisy g whose ``noise_free`` is
+    ``fn.noise_free`` moved the same way.
 
     A shift maps part of the box outside fn's domain. For a function whose formula goes below
     f_opt out there (F4; F8 assumed so), the argument is clamped to fn's box and the squared
@@ -245,9 +320,23 @@ def shifted(
     """
     if not isinstance(fn, BenchmarkFunction):
         raise ValueError(f"shifted() takes a BenchmarkFunction, got {type(fn).__name__}")
+    if seed is not None:
+        if instance is not None:
+            raise ValueError("shifted(): give instance or its former name seed, not both")
+        warnings.warn(
+            "shifted(..., seed=...) is deprecated: the argument is now called instance",
+            DeprecationWarning,
+            stacklevel=2,
+        )
+        instance = seed
+    if instance is None:
+        instance = 1
     if not 0 <= margin < 0.5:
         raise ValueError(f"margin must be in [0, 0.5), got {margin!r}")
-    rng = as_generator(seed)
+    if isinstance(instance, np.random.Generator):
+        rng = instance
+    else:
+        rng = instance_generator(fn.name, instance)
     low, high = fn.bounds[:, 0], fn.bounds[:, 1]
     width = high - low
     o = low + width * (margin + (1 - 2 * margin) * rng.random(fn.dim))
@@ -255,27 +344,36 @@ def shifted(
     if rotate:
         Q, R = np.linalg.qr(rng.standard_normal((fn.dim, fn.dim)))
         Q = Q * np.where(np.diag(R) < 0, -1.0, 1.0)  # sign fix: Haar-distributed
-    inner, x_opt = fn._evaluate, fn.x_opt
+    x_opt = fn.x_opt
     clamp = not fn.minimum_holds_outside_box
 
-    def evaluate(X: np.ndarray) -> np.ndarray:
-        Y = X - o
-        if Q is not None:
-            Y = Y @ Q.T
-        Y = Y + x_opt
-        if not clamp:
-            return inner(Y)
-        Y_in = np.clip(Y, low, high)
-        return inner(Y_in) + ((Y - Y_in) ** 2).sum(axis=1)
+    def moved(inner: Callable[[np.ndarray], np.ndarray]) -> Callable[[np.ndarray], np.ndarray]:
+        """``inner`` (fn's formula, with or without noise) composed with the shift."""
+
+        def evaluate(X: np.ndarray) -> np.ndarray:
+            Y = X - o
+            if Q is not None:
+                Y = Y @ Q.T
+            Y = Y + x_opt
+            if not clamp:
+                return inner(Y)
+            Y_in = np.clip(Y, low, high)
+            return inner(Y_in) + ((Y - Y_in) ** 2).sum(axis=1)
+
+        return evaluate
 
     suffix = "-shifted-rotated" if rotate else "-shifted"
     what = "shifted and rotated" if rotate else "shifted"
+    which = "a random point" if isinstance(instance, np.random.Generator) else (
+        f"the point of instance {int(instance)}"
+    )
     return BenchmarkFunction(
         fn.name + suffix,
-        evaluate,
+        moved(fn._evaluate),
         fn.bounds,
         fn.f_opt,
         o,
-        f"{fn.description}, optimum {what} to a seeded random point",
+        f"{fn.description}, optimum {what} to {which}",
         minimum_holds_outside_box=fn.minimum_holds_outside_box,
+        noise_free_evaluate=moved(fn.noise_free._evaluate) if fn.noisy else None,
     )

@@ -175,9 +175,9 @@ def test_shift_is_seeded():
     X = random_points(fn, 10)
     assert np.array_equal(a(X), b(X))
     assert not np.array_equal(a.x_opt, benchmarks.shifted(fn, 2).x_opt)
-    assert np.array_equal(
-        benchmarks.shifted(fn, np.random.default_rng(1)).x_opt, a.x_opt
-    )  # a Generator seed works like its int
+    assert np.array_equal(  # a Generator is used as given: the same state, the same shift
+        benchmarks.shifted(fn, np.random.default_rng(1)).x_opt,
+        benchmarks.shifted(fn, np.random.default_rng(1)).x_opt)
 
 
 def test_shifted_sphere_is_the_squared_distance_to_the_new_optimum():

@@ -281,14 +281,14 @@ def test_pso_boundary_handling_is_wired():
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_pso_reaches_1e_6_on_a_shifted_10d_sphere(seed):
-    sphere = benchmarks.shifted(benchmarks.get("F1", dim=10), seed=100 + seed)
+    sphere = benchmarks.shifted(benchmarks.get("F1", dim=10), instance=100 + seed)
     res = mh.minimize(sphere, sphere.bounds, "pso", max_evals=30_000, seed=seed, vectorized=True)
     assert res.nfev == 30_000
     assert res.fun - sphere.f_opt <= 1e-6
 
 
 def test_pso_constriction_variant_also_converges():
-    sphere = benchmarks.shifted(benchmarks.get("F1", dim=10), seed=7)
+    sphere = benchmarks.shifted(benchmarks.get("F1", dim=10), instance=7)
     res = mh.minimize(
         sphere,
         sphere.bounds,
@@ -314,7 +314,7 @@ def test_every_method_beats_random_search(method):
 def test_methods_that_do_not_need_the_origin_beat_random_on_a_shifted_sphere(method):
     # ZOA and WOA are left out on purpose: their operators contract toward the origin, and on
     # a shifted sphere at this budget they are barely better than random (Kudela 2022).
-    sphere = benchmarks.shifted(benchmarks.get("F1", dim=10), seed=3)
+    sphere = benchmarks.shifted(benchmarks.get("F1", dim=10), instance=3)
     budget = dict(max_evals=3000, vectorized=True)
     ours = [mh.minimize(sphere, sphere.bounds, method, seed=s, **budget).fun for s in range(3)]
     floor = [mh.minimize(sphere, sphere.bounds, "random", seed=s, **budget).fun for s in range(3)]
