@@ -7,7 +7,9 @@ order); the runner stores each record as it arrives. All three call the same
 ``process`` (the default) uses a "spawn" pool, one run per worker at a time; each worker limits
 numba/BLAS to one thread (:func:`harness.worker.init_worker`) and keeps its built problems between
 runs, so the exoskeleton kernels are loaded once per worker. If a worker process dies, the pool is
-rebuilt and the unfinished runs are submitted again (up to ``MAX_ATTEMPTS`` times each).
+rebuilt and the runs that were on it are submitted again; a run is given up (a failed record)
+once its worker has died ``MAX_ATTEMPTS`` times, and runs that were only waiting are not charged
+(see :class:`ProcessExecutor`).
 
 ``dask`` submits to an existing scheduler (``--scheduler tcp://host:port``, e.g. a SLURM cluster
 started with dask-jobqueue) or to a ``LocalCluster`` on 127.0.0.1 that it starts and stops itself.
@@ -29,8 +31,9 @@ from __future__ import annotations
 import multiprocessing
 import os
 import uuid
+from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -54,6 +57,11 @@ def make(name: str, *, workers: int | None = None, scheduler: str | None = None)
 
 def default_workers() -> int:
     return os.cpu_count() or 1
+
+
+def _worker_died(future: Future) -> bool:
+    """Whether a finished future failed because its pool broke (a worker process died)."""
+    return isinstance(future.exception(), BrokenProcessPool)
 
 
 def in_process(fn: Callable[[Any], Any], items: Iterable[Any]) -> Collect:
@@ -90,17 +98,34 @@ class SerialExecutor(_Executor):
 
 
 class ProcessExecutor(_Executor):
-    """A pool of spawned worker processes on this machine, kept until :meth:`close`."""
+    """A pool of spawned worker processes on this machine, kept until :meth:`close`.
+
+    One run per worker: at most as many runs are submitted as the pool has workers, and the
+    next one only when one finishes. So every submitted, unfinished run is *in flight* -- on a
+    worker of its own -- and, when a worker dies (the pool raises ``BrokenProcessPool`` for every
+    unfinished future and is unusable), the runs charged for the death are exactly those in
+    flight; runs still waiting here were never given to the broken pool and go on for free.
+
+    concurrent.futures cannot tell which worker ran which future, so a death with several runs
+    in flight charges each of them an attempt, though only one killed its worker. Those
+    *suspects* are then retried one at a time, with nothing else in flight, so a death during a
+    suspect's solo run is its own and a suspect that finishes is cleared. An innocent run is
+    thus charged at most once, while a run that kills its worker every time is charged for each
+    death and ends as a failed record after ``MAX_ATTEMPTS`` of them. The price is that the
+    (few) suspects of a death run serially, before the remaining runs.
+    """
 
     def __init__(self, workers: int | None = None):
         self.workers = workers or default_workers()
         self.description = f"process ({self.workers} workers)"
         self._pool: ProcessPoolExecutor | None = None
+        self._size = 0  # workers of the current pool: the most runs we keep in flight
 
     def _start(self, size: int) -> ProcessPoolExecutor:
         context = multiprocessing.get_context("spawn")
         self._pool = ProcessPoolExecutor(size, mp_context=context,
                                          initializer=worker.init_worker)
+        self._size = size
         return self._pool
 
     def close(self) -> None:
@@ -109,29 +134,49 @@ class ProcessExecutor(_Executor):
             pool.shutdown(wait=True, cancel_futures=True)
 
     def run(self, tasks: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
-        attempts = {id(task): 0 for task in tasks}
-        pending = list(tasks)
-        while pending:
+        """Yield one record per task: its result, or a failed record if it killed its worker.
+
+        Runs are referred to by their index in ``tasks``; each index is yielded exactly once.
+        """
+        waiting = deque(range(len(tasks)))  # never in flight on a pool that broke
+        suspects: deque[int] = deque()     # in flight when a pool broke: retried alone
+        deaths = [0] * len(tasks)           # worker deaths charged to each run
+        in_flight: dict[Future, int] = {}
+
+        def submit(source: deque[int]) -> None:
+            index = source[0]  # taken off its queue only once the pool has accepted it
+            in_flight[self._pool.submit(worker.execute, tasks[index])] = index
+            source.popleft()
+
+        while waiting or suspects or in_flight:
             if self._pool is None:
-                self._start(min(self.workers, len(pending)))
-            futures = {self._pool.submit(worker.execute, task): task for task in pending}
-            pending = []
+                self._start(min(self.workers, len(waiting) + len(suspects)))
             broken = False
-            for future in as_completed(futures):
-                task = futures[future]
-                try:
-                    record = future.result()
-                except BrokenProcessPool:
-                    broken = True
-                    attempts[id(task)] += 1
-                    if attempts[id(task)] >= MAX_ATTEMPTS:
-                        yield worker.failed_record(
-                            task, f"worker process died {MAX_ATTEMPTS} times")
-                    else:
-                        pending.append(task)
+            try:
+                if suspects:
+                    if not in_flight:
+                        submit(suspects)
+                else:
+                    while waiting and len(in_flight) < self._size:
+                        submit(waiting)
+            except BrokenProcessPool:  # it broke after our last look, e.g. a worker was killed
+                broken = True
+            done, _ = wait(in_flight, return_when=FIRST_COMPLETED)
+            if broken or any(_worker_died(future) for future in done):
+                broken = True
+                done, _ = wait(in_flight)  # the broken pool fails every unfinished run at once
+            for future in done:
+                index = in_flight.pop(future)
+                if not _worker_died(future):
+                    yield future.result()
                     continue
-                yield record
-            if broken:  # a new pool for the runs to try again
+                deaths[index] += 1
+                if deaths[index] >= MAX_ATTEMPTS:
+                    yield worker.failed_record(
+                        tasks[index], f"worker process died {deaths[index]} times")
+                else:
+                    suspects.append(index)
+            if broken:  # a new pool for the runs still to do
                 self.close()
 
     def map_async(self, fn: Callable[[Any], Any], items: Iterable[Any]) -> Collect:

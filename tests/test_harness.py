@@ -350,6 +350,11 @@ KILL_STUDY = """
 
 
 def test_a_dask_worker_killed_mid_study_loses_no_run(tmp_path, dask_cluster):
+    """SIGKILL a worker in the middle of one of the study's runs: every run still ends ok.
+
+    Only a worker that is executing a run is killed (an idle one would lose nothing and test
+    nothing), and the test checks that it was.
+    """
     import threading
 
     from distributed import Client
@@ -357,29 +362,44 @@ def test_a_dask_worker_killed_mid_study_loses_no_run(tmp_path, dask_cluster):
     path = write_study(tmp_path, "k", KILL_STUDY)
     run_quick(path, tmp_path / "serial")
     client = Client(dask_cluster)
-    pids = client.run(os.getpid)
     log = tmp_path / "dask" / "runs.jsonl"
-    killed = []
+    note = tmp_path / "interrupted.json"  # written by the victim: the runs it was executing
 
-    def kill_one_worker_after_the_first_result():
+    def kill_myself_if_executing_a_run(note: str, dask_worker) -> list[str]:
+        """Run on a worker by ``client.run``: SIGKILL it if it is executing a harness run.
+
+        Check and kill happen in the worker, on its event loop, so no run can finish between
+        them. The keys go to ``note`` first (a worker that killed itself returns nothing); an
+        idle worker returns ``[]`` and lives. Nested, so Dask ships it by value.
+        """
+        keys = [str(ts.key) for ts in dask_worker.state.executing
+                if str(ts.key).startswith("harness-")]
+        if keys:
+            Path(note).write_text(json.dumps(keys))
+            os.kill(os.getpid(), signal.SIGKILL)
+        return keys
+
+    def kill_a_busy_worker_after_the_first_results():
         deadline = time.monotonic() + 60
-        while time.monotonic() < deadline:
+        while time.monotonic() < deadline and not note.exists():
             if log.exists() and log.read_bytes().count(b"\n") >= 2:
-                busy = [w for w, tasks in client.processing().items() if tasks]
-                victim = busy[0] if busy else next(iter(pids))
-                os.kill(pids[victim], signal.SIGKILL)
-                killed.append(victim)
-                return
+                for address in list(client.nthreads()):
+                    client.run(kill_myself_if_executing_a_run, str(note), workers=[address],
+                               on_error="return")  # a worker that died returns its comm error
+                    if note.exists():
+                        return
             time.sleep(0.01)
 
-    thread = threading.Thread(target=kill_one_worker_after_the_first_result)
+    thread = threading.Thread(target=kill_a_busy_worker_after_the_first_results)
     thread.start()
     outcome = run_quick(path, tmp_path / "dask", "dask", scheduler=dask_cluster.scheduler_address)
-    thread.join()
+    thread.join(timeout=60)
     client.close()
-    assert killed, "the test never killed a worker"
+    assert note.exists(), "the test never found a worker executing a run to kill"
+    interrupted = json.loads(note.read_text())
+    assert interrupted, "the killed worker was not executing a run"
     assert outcome.failed == 0
-    assert_same_results(tmp_path / "serial", tmp_path / "dask")
+    assert_same_results(tmp_path / "serial", tmp_path / "dask")  # the interrupted run included
 
 
 def test_process_pool_resubmits_the_runs_of_a_worker_that_died(tmp_path, monkeypatch):
@@ -409,6 +429,89 @@ def test_process_pool_resubmits_the_runs_of_a_worker_that_died(tmp_path, monkeyp
     assert run_quick(path, tmp_path / "out", "process", workers=2).failed == 0
     runs, _ = comparable(tmp_path / "out")
     assert marker.exists() and len(runs) == 2 and (runs["status"] == "ok").all()
+
+
+def worker_killer_tasks(tmp_path: Path, monkeypatch, deaths: int | None, others: int):
+    """One run whose objective kills its worker process, then ``others`` ordinary runs.
+
+    The killer dies the first ``deaths`` times it runs (every time if None) and then behaves;
+    each death adds a line to the returned log file first, so a test can count them. The
+    ordinary runs take 0.1 s per batch of evaluations (two batches), so that some are still on
+    the pool or waiting when the killer dies.
+    """
+    log = tmp_path / "deaths.log"
+    limit = 10**9 if deaths is None else deaths
+    (tmp_path / "worker_killer.py").write_text(textwrap.dedent(f"""
+        import os
+        import time
+        import numpy as np
+
+        def kill(X):
+            log = {str(log)!r}
+            died = open(log).read().count("\\n") if os.path.exists(log) else 0
+            if died < {limit}:
+                with open(log, "a") as handle:
+                    handle.write("died\\n")
+                os._exit(13)
+            return (np.asarray(X) ** 2).sum(axis=1)
+
+        def slow(X):
+            time.sleep(0.1)
+            return (np.asarray(X) ** 2).sum(axis=1)
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))  # the spawned workers import it from here
+    bounds = [[-1.0, 1.0], [-1.0, 1.0]]
+    s = study.from_dict({
+        "methods": ["random"], "problems": ["killer", "slow"], "runs": others, "budget": 60,
+        "problem": {"killer": {"kind": "python", "function": "worker_killer:kill",
+                               "bounds": bounds},
+                    "slow": {"kind": "python", "function": "worker_killer:slow",
+                             "bounds": bounds}},
+    }, name="w")
+    tasks = s.tasks()
+    killer = [t for t in tasks if t["problem"]["name"] == "killer"][:1]
+    return killer + [t for t in tasks if t["problem"]["name"] == "slow"], log
+
+
+def record_status(records: list[dict]) -> dict[tuple[str, int], str]:
+    """``(problem, run) -> status``, checking that no run was yielded twice."""
+    keys = [(r["problem"]["name"], r["run"]) for r in records]
+    assert len(keys) == len(set(keys)), "a run was yielded twice"
+    return {(r["problem"]["name"], r["run"]): r["status"] for r in records}
+
+
+def test_a_worker_death_is_charged_only_to_the_run_it_was_running(tmp_path, monkeypatch):
+    """One worker, one attempt allowed: the death must fail the killer and no waiting run.
+
+    With one worker the killer is the only run in flight when its worker dies; the old pool
+    charged every queued run as well, which with one attempt failed all of them.
+    """
+    tasks, log = worker_killer_tasks(tmp_path, monkeypatch, deaths=1, others=3)
+    monkeypatch.setattr(executors, "MAX_ATTEMPTS", 1)
+    with executors.make("process", workers=1) as ex:
+        status = record_status(list(ex.run(tasks)))
+    assert log.read_text().count("\n") == 1
+    assert status == {("killer", 0): "failed", **{("slow", run): "ok" for run in range(3)}}
+
+
+def test_a_run_that_always_kills_its_worker_fails_alone_after_the_attempt_limit(
+        tmp_path, monkeypatch):
+    """Two workers: the killer ends failed after MAX_ATTEMPTS deaths; every other run is ok.
+
+    A run beside the killer when it first dies is charged too (nobody can tell which of the two
+    killed its worker), but it is then retried on its own and finishes; waiting runs are free.
+    """
+    tasks, log = worker_killer_tasks(tmp_path, monkeypatch, deaths=None, others=5)
+    with executors.make("process", workers=2) as ex:
+        records = list(ex.run(tasks))
+    assert log.read_text().count("\n") == executors.MAX_ATTEMPTS  # then it was given up
+    status = record_status(records)
+    assert status.pop(("killer", 0)) == "failed"
+    assert status == {("slow", run): "ok" for run in range(5)}
+    killer, = (r for r in records if r["problem"]["name"] == "killer")
+    assert killer["error"] == f"worker process died {executors.MAX_ATTEMPTS} times"
+    serial = {r["run"]: r["best"] for r in executors.SerialExecutor().run(tasks[1:])}
+    assert {r["run"]: r["best"] for r in records if r["status"] == "ok"} == serial
 
 
 # --------------------------------------------------------------------------------------------
@@ -703,7 +806,7 @@ def test_iohprofiler_export_matches_the_format_ioh_writes(finished_study, tmp_pa
                      "--out", str(out)]) == 0
     meta_files = sorted(out.glob("*/IOHprofiler_f*.json"))
     assert len(meta_files) == 4 * 4  # methods x problems
-    meta = json.loads((out / "izoa" / "IOHprofiler_f1_F1.json").read_text())
+    meta = json.loads((out / "izoa" / "IOHprofiler_f101_F1.json").read_text())
     reference_keys = {"version", "suite", "function_id", "function_name", "maximization",
                       "algorithm", "attributes", "scenarios"}
     ioh = pytest.importorskip("ioh")
