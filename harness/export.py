@@ -6,8 +6,30 @@ file ``IOHprofiler_f<id>_<name>.json`` and the data file
 ``data_f<id>_<name>/IOHprofiler_f<id>_DIM<d>.dat``, in which every run is a block headed
 ``evaluations raw_y`` with one line per improvement of the best-so-far value.
 
-Problems get ids 1, 2, ... in the study's order (BBOB problems keep their own function id). The
-improvements are those visible at the stored checkpoints (log-spaced, ~10 per decade, and the
+Function ids
+------------
+IOHanalyzer takes files with the same function id (and dimension) for the same function and
+pools their runs, so an id must stand for one function only, and for the same one in every
+export, on every machine. :func:`function_id` gives:
+
+* **BBOB** problems (kind ``bbob``, e.g. ``bbob-f7-i1-d5``): their own BBOB function id, 1 ... 24,
+  so that they line up with BBOB data from other tools.
+* the seed paper's **F1 ... F8** (kind ``seed``), a fixed table: ``100 + n`` for ``Fn``,
+  ``110 + n`` for ``Fn-shifted`` and ``120 + n`` for ``Fn-rotated`` (F1 is 101, F8-rotated 128).
+  The variant is read from the spec's options, so a study-defined problem of kind ``seed`` gets
+  the id of the function it is; its dimension and shift instance become IOH's DIM and instance.
+* **every other problem** (the exoskeleton task ``exo``, ``exo-<scenario>``, ..., your ``python``
+  objectives): ``1_000_000 + crc32(name) % 9_000_000``, a number with seven digits derived from
+  the problem's name alone (CRC-32, as for the run seeds: the same on every machine and Python).
+
+The three ranges do not overlap. Within one export, two different functions sharing an id (two
+names whose CRC-32 fall on the same id, or two names that are the same once made safe for file
+names) stop the export with an :class:`IdCollision` naming both, before anything is written:
+renaming one of the problems resolves it. The meta file's ``function_name`` holds the problem's
+name, so IOHanalyzer shows the name beside the id. Re-exporting into the same folder removes a
+problem's files written under another id by an older version of this scheme.
+
+The improvements are those visible at the stored checkpoints (log-spaced, ~10 per decade, and the
 budget), so fixed-target plots are as fine as those checkpoints; every run ends with a line at
 its last evaluation. Failed and refused runs are left out, as in the report.
 """
@@ -16,19 +38,80 @@ from __future__ import annotations
 
 import json
 import math
+import re
+import shutil
 from pathlib import Path
+from typing import Any
 
 import pandas as pd
 
-from harness import stats
+from harness import problems as problems_mod
+from harness import seeding, stats
 from harness.plots import safe_name
 from harness.store import Store, atomic_write_text, read_runs
 
 FORMATS = ("iohprofiler",)
 FORMAT_VERSION = "0.4.2"
 
+SEED_ID_BASE = 100  # Fn -> 101..108, Fn-shifted -> 111..118, Fn-rotated -> 121..128
+SEED_VARIANT_OFFSET = {"": 0, "shifted": 10, "rotated": 20}
+NAMED_ID_BASE, NAMED_ID_SPAN = 1_000_000, 9_000_000  # ids 1000000 ... 9999999
+
+Spec = dict[str, Any]  # a ProblemSpec as stored in study.json: name, kind, options
+
+
+class IdCollision(ValueError):
+    """Two different problems of one export would get the same IOH function id (or file name)."""
+
+
+def function_of(spec: Spec) -> tuple:
+    """What a function id stands for: problems with equal keys are the same function to IOH."""
+    kind, options = spec.get("kind"), spec.get("options", {})
+    if kind == "bbob":
+        return ("bbob", int(options["fid"]))
+    if kind == "seed":
+        variant = ("rotated" if options.get("rotate")
+                   else "shifted" if options.get("shift") else "")
+        return ("seed", options["function"], variant)
+    return ("named", spec["name"])
+
+
+def function_id(spec: Spec) -> int:
+    """The IOH function id of a problem (see "Function ids" in the module docstring)."""
+    key = function_of(spec)
+    if key[0] == "bbob":
+        return key[1]
+    if key[0] == "seed":
+        _, function, variant = key
+        number = problems_mod.SEED_FUNCTIONS.index(function) + 1
+        return SEED_ID_BASE + SEED_VARIANT_OFFSET[variant] + number
+    return NAMED_ID_BASE + seeding.stable_hash(key[1]) % NAMED_ID_SPAN
+
+
+def assign_ids(specs: list[Spec]) -> dict[str, int]:
+    """The function id of every problem by name; :class:`IdCollision` if two would clash."""
+    ids: dict[str, int] = {}
+    owner: dict[int, tuple[str, tuple]] = {}  # id -> (first problem with it, its function)
+    files: dict[str, str] = {}  # IOHprofiler_f<id>_<safe name> -> problem
+    for spec in specs:
+        name, fid, key = spec["name"], function_id(spec), function_of(spec)
+        first = owner.setdefault(fid, (name, key))
+        if first[1] != key:
+            raise IdCollision(
+                f"problems {first[0]!r} and {name!r} are different functions but would both get "
+                f"IOH function id {fid}; rename one of them")
+        stem = f"f{fid}_{safe_name(name)}"
+        other = files.setdefault(stem, name)
+        if other != name:
+            raise IdCollision(
+                f"problems {other!r} and {name!r} would both be written as IOHprofiler_{stem}; "
+                "rename one of them")
+        ids[name] = fid
+    return ids
+
 
 def export(folder: str | Path, *, fmt: str = "iohprofiler", out: str | Path | None = None) -> Path:
+    """Write the usable runs of the study in ``folder`` to ``out`` (``folder/iohprofiler``)."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; valid choices: {', '.join(FORMATS)}")
     folder = Path(folder)
@@ -37,20 +120,53 @@ def export(folder: str | Path, *, fmt: str = "iohprofiler", out: str | Path | No
     settings = Store(folder).read_settings()
     usable, _, _ = stats.split_runs(runs)
     problem_order = [p["name"] for p in settings.get("problems", [])]
-    problems = problem_order + sorted(set(usable["problem"]) - set(problem_order))
-    kinds = {p["name"]: p for p in settings.get("problems", [])}
+    present = set(usable["problem"])
+    problems = [p for p in problem_order if p in present] + sorted(present - set(problem_order))
+    specs = _specs(folder, settings, problems)
+    ids = assign_ids([specs[p] for p in problems])  # checked before anything is written
     for method, by_method in usable.groupby("method", sort=False):
-        for index, problem in enumerate(problems, start=1):
+        root = out / safe_name(method)
+        for problem in problems:
             sel = by_method[by_method["problem"] == problem].sort_values("run")
             if sel.empty:
                 continue
-            spec = kinds.get(problem, {})
-            fid = spec.get("options", {}).get("fid", index) if spec.get("kind") == "bbob" \
-                else index
-            instance = spec.get("options", {}).get("instance", 1)
-            _write_problem(out / safe_name(method), method, problem, int(fid), int(instance),
+            instance = specs[problem].get("options", {}).get("instance", 1)
+            _remove_other_ids(root, problem, ids[problem])
+            _write_problem(root, method, problem, ids[problem], int(instance),
                            sel, curves, settings.get("name", folder.name))
     return out
+
+
+def _specs(folder: Path, settings: dict[str, Any], names: list[str]) -> dict[str, Spec]:
+    """The spec of every problem: from study.json, else from its stored runs, else its name."""
+    specs = {p["name"]: p for p in settings.get("problems", [])}
+    if any(name not in specs for name in names):
+        for record in Store(folder).load().values():  # each run stores its problem's spec
+            if isinstance(record.get("problem"), dict):
+                specs.setdefault(record["problem"]["name"], record["problem"])
+    for name in names:
+        if name not in specs:  # only runs.csv left: what the name means in the catalogue
+            try:
+                specs[name] = problems_mod.resolve(name).to_dict()
+            except problems_mod.ProblemError:
+                specs[name] = {"name": name, "kind": "unknown", "options": {}}
+    return specs
+
+
+def _remove_other_ids(root: Path, problem: str, fid: int) -> None:
+    """Delete this problem's files written under an id other than ``fid`` (an older export)."""
+    if not root.is_dir():
+        return
+    name = re.escape(safe_name(problem))
+    meta = re.compile(rf"IOHprofiler_f(\d+)_{name}\.json")
+    data = re.compile(rf"data_f(\d+)_{name}")
+    for path in root.iterdir():
+        if (match := meta.fullmatch(path.name)) and path.is_file():
+            if int(match.group(1)) != fid:
+                path.unlink()
+        elif (match := data.fullmatch(path.name)) and path.is_dir():
+            if int(match.group(1)) != fid:
+                shutil.rmtree(path)
 
 
 def _write_problem(root: Path, method: str, problem: str, fid: int, instance: int,

@@ -11,7 +11,28 @@ A figure is made in two steps, so that any process can draw it: a *job* (:func:`
 :func:`boxplot_job`) reduces the study's tables to the few arrays the figure shows, as plain
 picklable data; :func:`render` draws a job and returns the PNG bytes. The process that builds the
 report writes the files, whichever process drew them, and the bytes do not depend on that
-process: :func:`render` draws with matplotlib's default style whatever the caller's rcParams.
+process (see "Style").
+
+Style
+-----
+By default a figure is drawn with matplotlib's own defaults, whatever the matplotlibrc or the
+rcParams of the process that draws it: so the PNGs are byte-identical whether the report's
+process or a worker drew them, and from one machine to another with the same matplotlib
+(reproducible results are a project standard). To draw in another style, set the environment
+variable ``HARNESS_PLOT_STYLE`` before running the harness (or pass ``style=`` to the job
+functions and :func:`critical_difference`):
+
+* unset, empty or ``default``: matplotlib's defaults, the reproducible figures;
+* ``user``: your own rcParams, as they are in the process that builds the report (your
+  matplotlibrc, and whatever you set in ``matplotlib.rcParams`` before calling the harness);
+* anything else: a matplotlib style applied on top of the defaults, by name (one of
+  ``matplotlib.style.available``, e.g. ``ggplot``) or as a path to an ``.mplstyle`` file.
+
+The style is resolved when a job is made (:func:`style_rc`, in the report's process) and travels
+inside the job as the rcParams that differ from matplotlib's defaults, so a worker draws with
+exactly those settings: the figures still do not depend on which process drew them. A style
+changes what the figures leave to matplotlib (fonts, face colours, grid, the saved file's dpi,
+...); their sizes, margins, one colour per method and explicit line widths stay.
 
 Drawing is kept cheap on purpose (a report has a figure per problem): fixed margins instead of
 ``tight_layout`` (which measures every text several times), titles and axis labels at fixed
@@ -38,6 +59,15 @@ if TYPE_CHECKING:  # a worker that only draws never imports pandas
 
 DPI = 110
 Job = dict[str, Any]
+STYLE_ENV = "HARNESS_PLOT_STYLE"
+
+# rcParams about the session, not about how a figure looks: never part of a style (these are
+# the keys matplotlib.style.use leaves alone too).
+_SESSION_KEYS = frozenset({
+    "backend", "backend_fallback", "date.epoch", "docstring.hardcopy", "figure.max_open_warning",
+    "figure.raise_window", "interactive", "savefig.directory", "timezone", "tk.window_focus",
+    "toolbar", "webagg.address", "webagg.open_in_browser", "webagg.port", "webagg.port_retries",
+})
 
 _SUPERSCRIPT = str.maketrans("-0123456789", "⁻⁰¹²³⁴⁵⁶⁷⁸⁹")
 _MAX_DECADE_TICKS = 8
@@ -48,12 +78,59 @@ def safe_name(name: str) -> str:
 
 
 # --------------------------------------------------------------------------------------------
+# Style (see the module docstring)
+
+
+def style_rc(style: str | None = None) -> dict[str, Any]:
+    """The rcParams a figure is drawn with on top of matplotlib's defaults ({} by default).
+
+    ``style`` is ``"default"``, ``"user"``, a matplotlib style name or an ``.mplstyle`` path;
+    None reads ``$HARNESS_PLOT_STYLE``. Only the settings that differ from the defaults are
+    returned: a small, picklable dict that a job carries to whichever process draws it.
+    """
+    if style is None:
+        style = os.environ.get(STYLE_ENV, "")
+    style = style.strip()
+    if style in ("", "default"):
+        return {}  # (without importing matplotlib: the report's process may never draw)
+    import matplotlib
+    import matplotlib.style
+
+    if style == "user":
+        current = dict(_look(matplotlib.rcParams))
+    else:
+        try:
+            with matplotlib.style.context(["default", style]):
+                current = dict(_look(matplotlib.rcParams))
+        except (OSError, ValueError) as exc:
+            raise ValueError(
+                f"plot style {style!r} (from {STYLE_ENV} or style=): expected 'default', 'user', "
+                f"a matplotlib style name or the path of an .mplstyle file ({exc})") from exc
+    defaults = matplotlib.rcParamsDefault
+    return {key: value for key, value in current.items() if value != defaults[key]}
+
+
+def _look(params) -> dict[str, Any]:
+    """The settings of ``params`` that change how a figure looks (no session keys)."""
+    return {key: params[key] for key in params if key not in _SESSION_KEYS}
+
+
+def _drawing_style(rc: dict[str, Any] | None):
+    """A context in which rcParams are matplotlib's defaults updated by ``rc``, and nothing of
+    this process's own rcParams or matplotlibrc."""
+    import matplotlib
+
+    return matplotlib.rc_context({**_look(matplotlib.rcParamsDefault), **(rc or {})})
+
+
+# --------------------------------------------------------------------------------------------
 # Jobs: the data a figure shows, as plain arrays (cheap to compute, to pickle and to compare)
 
 
 def convergence_job(curves: pd.DataFrame, problem: str, methods: list[str],
-                    f_opt: float) -> Job:
-    """Median and interquartile band of best-so-far per method on one problem."""
+                    f_opt: float, style: str | None = None) -> Job:
+    """Median and interquartile band of best-so-far per method on one problem (and the
+    :func:`style_rc` of ``style`` to draw it with)."""
     sel = curves[curves["problem"] == problem]
     known = not math.isnan(f_opt)
     offset = f_opt if known else 0.0
@@ -89,11 +166,14 @@ def convergence_job(curves: pd.DataFrame, problem: str, methods: list[str],
     return {"kind": "convergence", "problem": problem, "methods": list(methods),
             "series": series, "yscale": ("symlog" if symlog else "log") if use_log_y
             else "linear", "floor": max(floor, 1e-300), "top": top,
-            "ylabel": "best-so-far - f_opt" if known else "best-so-far"}
+            "ylabel": "best-so-far - f_opt" if known else "best-so-far",
+            "rc": style_rc(style)}
 
 
-def boxplot_job(usable: pd.DataFrame, problems: list[str], methods: list[str]) -> Job:
-    """One panel per problem: the final best value of every run, per method."""
+def boxplot_job(usable: pd.DataFrame, problems: list[str], methods: list[str],
+                style: str | None = None) -> Job:
+    """One panel per problem: the final best value of every run, per method (and the
+    :func:`style_rc` of ``style`` to draw it with)."""
     by_problem = {p: g for p, g in usable.groupby("problem", sort=False)}
     panels = []
     for problem in problems:
@@ -103,26 +183,26 @@ def boxplot_job(usable: pd.DataFrame, problems: list[str], methods: list[str]) -
         present = [m for m in methods if (names == m).any()]
         panels.append({"problem": problem, "methods": present,
                        "data": [best[names == m] for m in present]})
-    return {"kind": "boxplots", "panels": panels}
+    return {"kind": "boxplots", "panels": panels, "rc": style_rc(style)}
 
 
 def render(job: Job) -> bytes:
-    """The PNG of a job, drawn with matplotlib's defaults (the same bytes in every process)."""
-    import matplotlib
-
+    """The PNG of a job, drawn with matplotlib's defaults and the job's style (``job["rc"]``),
+    never this process's rcParams: the same bytes in every process."""
     drawers = {"convergence": _draw_convergence, "boxplots": _draw_boxplots}
-    with matplotlib.rc_context(matplotlib.rcParamsDefault):
+    with _drawing_style(job.get("rc")):
         return _png(drawers[job["kind"]](job))
 
 
-def critical_difference(ranks: pd.Series, posthoc: pd.DataFrame) -> bytes | None:
-    """The critical-difference diagram's PNG; None when there is no post-hoc matrix to draw."""
+def critical_difference(ranks: pd.Series, posthoc: pd.DataFrame,
+                        style: str | None = None) -> bytes | None:
+    """The critical-difference diagram's PNG, drawn as :func:`render` draws (in ``style``);
+    None when there is no post-hoc matrix to draw."""
     if posthoc.empty or len(ranks) < 2:
         return None
-    import matplotlib
     import scikit_posthocs as sp
 
-    with matplotlib.rc_context(matplotlib.rcParamsDefault):
+    with _drawing_style(style_rc(style)):
         fig = _figure(7.0, 0.6 + 0.32 * len(ranks), layout="constrained")
         ax = fig.add_subplot()
         sp.critical_difference_diagram(ranks, posthoc, ax=ax)
