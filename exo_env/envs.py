@@ -8,9 +8,9 @@
 * :class:`ExoAdmittanceTuningEnv` (``ExoAdmittanceTuning-v0``) — one step per episode: the
   action is a parameter vector, the reward −J (a contextual bandit over patients).
 
-The physics is :mod:`exo_env.dynamics` (its docstring has the equations); the environments
-call its kernels on preallocated arrays, and two small kernels of their own for the rest of a
-step: mapping the actions, assembling the observation. Actions in [−1, 1] are mapped onto the
+The physics is :mod:`exo_env.dynamics` (its docstring has the equations); a control step of
+the first two environments is one compiled call there (:func:`exo_env.dynamics.env_step`: map
+the actions, integrate, reward, observe) on preallocated arrays. Actions in [−1, 1] are mapped onto the
 parameter box log-uniformly by :func:`action_to_params` (inverse :func:`params_to_action`) —
 use them to feed a known parameter vector to an agent or to read a policy's action as
 parameters.

@@ -247,6 +247,20 @@ def test_bad_arguments_and_actions():
     np.testing.assert_allclose(info["params"][:2], [50.0, 1.0])
 
 
+def test_vector_env_refuses_a_non_finite_action_naming_it_and_changes_nothing():
+    env = ExoAdmittanceVectorEnv(num_envs=8)
+    env.reset(seed=0)
+    env.step(np.zeros((8, 3), np.float32))
+    before = (env._ep.x.copy(), env._ep.k.copy(), env._ep.adm.copy(), env._ep.acc.copy())
+    actions = np.zeros((8, 3), np.float32)
+    actions[5, 1] = np.inf
+    with pytest.raises(ValueError, match=r"env 5\b.*finite"):
+        env.step(actions)
+    after = (env._ep.x, env._ep.k, env._ep.adm, env._ep.acc)
+    for a, b in zip(before, after):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_control_dt_sets_the_step_length():
     env = ExoAdmittanceEnv(control_dt=0.02)
     total, steps, _ = run_episode(env, params_to_action(SEED_OPTIMUM, env.bounds))

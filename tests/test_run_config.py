@@ -1,5 +1,6 @@
-"""What a stored run is reused for: its configuration includes every option the method runs
-with (defaults too), the curve resolution and the toolkit's version."""
+"""The store: a stored run is reused only if its configuration — every option the method runs
+with (defaults too), the curve resolution and the toolkit's version — is unchanged; tables are
+ordinary files."""
 
 from __future__ import annotations
 
@@ -47,3 +48,16 @@ def test_runs_of_another_version_are_refused_naming_it(tmp_path, monkeypatch):
     with pytest.raises(runner.ConfigChanged, match="version"):
         runner.run_study(tiny(), tmp_path, executor="serial", progress=False,
                          build_report=False)
+
+
+def test_tables_are_written_with_a_normal_file_mode(tmp_path):
+    import os
+    import stat
+
+    from harness.store import atomic_write_text
+
+    path = tmp_path / "table.csv"
+    atomic_write_text(path, "a,b\n1,2\n")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask
