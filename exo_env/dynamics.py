@@ -26,9 +26,9 @@ How it is made fast:
   loops over the lanes innermost, so that LLVM turns each line of the physics into one SIMD
   instruction for four lanes at a time. A single episode is a block of one lane: there is one
   implementation of the physics, and a lane's result does not depend on its neighbours or its
-  position: the only fast-math flag is FMA contraction, which LLVM applies alike to the vector
-  loop and its scalar remainder (the tests check that a lane's result does not depend on where
-  it sits in a batch).
+  position: the arithmetic is plain IEEE, no fast-math, so the vector loop and its scalar
+  remainder round alike. (FMA contraction was tried: LLVM fused the RK4 update differently in
+  the two, and J moved by an ulp with the lane's position. The tests check this.)
 * **Vectorisable trigonometry.** libm's sin and cos cannot be vectorised; :func:`sincos` is a
   branch-free Taylor polynomial instead (absolute error below 3e-16). Each leg needs only sin
   and cos of q1 and q2; q1 − q2 follows by the angle-addition formulas.
@@ -100,6 +100,43 @@ M_RATE = 22  # windowed mean square of the sensed torque rate, per joint (the ch
 M_MAX_RATE = 24  # its largest value so far (its square root is the peak RMS rate, N·m/s)
 N_METRICS = 26
 
+# --- the metrics as a table (exo_env.task.metric_table): name, kind, accumulator columns;
+# "value" is read as it is, "sum" adds two, "rms" is √(Σ x² dt / duration), "root" is √ of a
+# mean square kept as such (√ of the largest is the largest √)
+def _metric_layout():
+    layout = [("J", "value", (M_J,)), ("J_error", "sum", (M_J_ERR, M_J_ERR + 1)),
+              ("J_torque", "sum", (M_J_TRQ, M_J_TRQ + 1)), ("stable", "status", ()),
+              ("t_end", "value", (M_T_END,))]
+    for j, joint in enumerate(("hip", "knee")):
+        layout += [(f"peak_T_int_{joint}", "value", (M_MAX_ABS_T + j,)),
+                   (f"min_T_int_{joint}", "value", (M_MIN_T + j,)),
+                   (f"max_T_int_{joint}", "value", (M_MAX_T + j,)),
+                   (f"rms_T_int_{joint}", "rms", (M_SQ_T + j,)),
+                   (f"rms_error_{joint}", "rms", (M_SQ_E + j,)),
+                   (f"peak_error_{joint}", "value", (M_MAX_ABS_E + j,)),
+                   (f"rms_inner_error_{joint}", "rms", (M_SQ_INNER + j,)),
+                   (f"rms_tau_e_{joint}", "rms", (M_SQ_TAU + j,)),
+                   (f"peak_torque_rate_{joint}", "root", (M_MAX_RATE + j,))]
+    return layout
+
+
+_METRICS = _metric_layout()
+METRIC_NAMES = tuple(name for name, _, _ in _METRICS)
+
+
+def _where(kind, part=0):
+    """(positions in the table, accumulator columns) of the metrics of one kind."""
+    pairs = [(i, cols[part]) for i, (_, k, cols) in enumerate(_METRICS) if k == kind]
+    return np.array([i for i, _ in pairs]), np.array([c for _, c in pairs])
+
+
+_VALUE_AT, _VALUE_COL = _where("value")
+_SUM_AT, _SUM_A = _where("sum", 0)
+_, _SUM_B = _where("sum", 1)
+_RMS_AT, _RMS_COL = _where("rms")
+_ROOT_AT, _ROOT_COL = _where("root")
+_STABLE = METRIC_NAMES.index("stable")
+
 # --- trace columns (one row per step, at its start) ---------------------------------------------
 T_TIME, T_QD, T_QR, T_QE, T_QH, T_QI, T_TINT, T_TAU, T_CMD, T_DQ, T_J = (
     0, 1, 3, 5, 7, 9, 11, 13, 15, 17, 19)
@@ -122,10 +159,6 @@ N_LANE_PARAMS = COEF + 6
 #: Rows of a derivative: dx/dt, then the outputs (O_*).
 D_OUT = N_STATE
 N_DX = N_STATE + N_OUT
-
-#: The one fast-math flag the lane kernels use: fuse a·b + c into one rounding (FMA). No
-#: reassociation, no assumptions about NaN or inf (the supervisor needs them).
-_FMA = {"contract"}
 
 # --- trigonometry -------------------------------------------------------------------------------
 # π/2 in two parts (fdlibm's pio2_1, pio2_1t): the first has 33 significant bits, so n · _PIO2_HI
@@ -152,7 +185,9 @@ def _estrin8(z, c):
 def sincos(x):
     """(sin x, cos x) without branches, so that loops over lanes vectorise (libm's do not):
     x = n·π/2 + r with |r| ≤ π/4, both Taylor series in r² (:func:`_estrin8`), then the
-    quadrant n mod 4 swaps and negates them. Absolute error below 3e-16 for |x| < 10⁵."""
+    quadrant n mod 4 swaps and negates them. Absolute error below 3e-16 for |x| < 10⁶ (1e-9 at
+    10⁷); meaningless beyond 10¹⁶ and NaN for inf or NaN — the supervisor stops a run long
+    before its angles get there."""
     n = np.floor(x * (2.0 / math.pi) + 0.5)
     r = (x - n * _PIO2_HI) - n * _PIO2_LO
     z = r * r
@@ -244,7 +279,7 @@ def admittance_acceleration(delta_t, dq, dv, inv_m_d, b_d, k_d):
 
 
 # --- the kernels over a block of lanes --------------------------------------------------------
-@njit(cache=True, error_model="numpy", fastmath=_FMA)
+@njit(cache=True, error_model="numpy")
 def derivative_lanes(x, p, ref, active, dx, n):
     """dx/dt of lanes 0..n−1 of a block: state ``x``, lane parameters ``p``, reference row
     ``ref`` (all field-major, see :data:`LANES`). Writes dx/dt and the outputs (T_int, e,
@@ -362,7 +397,7 @@ def derivative_lanes(x, p, ref, active, dx, n):
         dx[(D_OUT + O_CMD + 1) * L + i] = cmd2
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FMA)
+@njit(cache=True, error_model="numpy")
 def _sample_lanes(x, dx, p, acc, n):
     """Add the state at the start of the step (its derivative dx, with the outputs) of lanes
     0..n−1 to their metrics ``acc`` (field-major)."""
@@ -393,7 +428,7 @@ def _sample_lanes(x, dx, p, acc, n):
             acc[(M_J_TRQ + j) * L + i] += rho_t * abs(tint) * dt
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FMA)
+@njit(cache=True, error_model="numpy")
 def _axpy_lanes(out, x, h, dt, k, n):
     """out = x + h · dt · k over the state of lanes 0..n−1: whole rows when the block is at
     least half full (one long loop vectorises best; the lanes beyond n hold stale values that
@@ -408,7 +443,7 @@ def _axpy_lanes(out, x, h, dt, k, n):
                 out[j] = x[j] + h * dt[j] * k[j]
 
 
-@njit(cache=True, error_model="numpy", fastmath=_FMA)
+@njit(cache=True, error_model="numpy")
 def _rk4_lanes(x, dt, ref_mid, ref_end, p, active, k1, k2, k3, k4, xt, n):
     """Complete the classical RK4 step of lanes 0..n−1 whose first stage ``k1`` = f(t, x) is
     already evaluated; ``ref_mid``, ``ref_end`` hold the reference at t + dt/2 and t + dt, and
@@ -519,6 +554,12 @@ def new_workspace(n_episodes: int = 1) -> np.ndarray:
 
 
 @njit(cache=True)
+def _check_workspace(work, n_episodes):
+    if work.shape[1] != WORK_SIZE or work.shape[0] < (n_episodes + LANES - 1) // LANES:
+        raise ValueError("work must be new_workspace(n) for at least the n episodes advanced")
+
+
+@njit(cache=True)
 def _block_views(work):
     """The parts of a block workspace, in the order of _WORK_PARTS."""
     o = _WORK_ENDS
@@ -547,14 +588,20 @@ def _advance_block(episodes, x, k, status, n_sub, adm, sp, tables, scen, active,
     lane_stop = np.empty(L, np.int64)  # the step it stops at (n_sub on, or its horizon)
     failed = np.zeros(L, np.bool_)
 
-    n = len(episodes)
+    n = 0
     lane_scen = np.empty(L, np.int64)
-    for i in range(n):
-        e = episodes[i]
-        lane_ep[i] = e
-        lane_scen[i] = scen[e]
-        lane_k[i] = k[e]
-        lane_stop[i] = min(k[e] + n_sub, int(sp[scen[e], N_STEPS]))
+    for e in episodes:
+        horizon = int(sp[scen[e], N_STEPS])
+        stop = min(k[e] + n_sub, horizon)
+        if stop <= k[e]:  # nothing to do (n_sub ≤ 0, or already at the horizon)
+            if k[e] >= horizon:
+                status[e] = FINISHED
+            continue
+        lane_ep[n] = e
+        lane_scen[n] = scen[e]
+        lane_k[n] = k[e]
+        lane_stop[n] = stop
+        n += 1
     # field by field, so that the writes into the block are contiguous
     _gather(bx, x, lane_ep, N_STATE, n)
     _gather(bp, sp, lane_scen, COEF, n)
@@ -712,8 +759,9 @@ def reset_metrics(acc):
 def advance(x, k, n_sub, adm, sp, table, active, acc, trace, work):
     """Integrate one episode from step ``k`` for up to ``n_sub`` RK4 steps (fewer at the horizon
     or on failure), as a block of one lane. ``acc`` collects the metrics, ``trace`` (if it has
-    rows) the time series from row k on; ``work`` is scratch (:func:`new_workspace`). Returns
-    (new k, status)."""
+    rows) the time series from row k on; ``work`` is scratch (:func:`new_workspace`). ``x`` and
+    ``acc`` must be contiguous (they are viewed as a block of one). Returns (new k, status)."""
+    _check_workspace(work, 1)
     ks = np.full(1, k, np.int64)
     status = np.full(1, RUNNING, np.int64)
     _advance_block(np.zeros(1, np.int64), x.reshape((1, N_STATE)), ks, status, n_sub,
@@ -753,6 +801,7 @@ def advance_batch(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work)
     episodes go, in index order, into blocks of LANES, and the blocks are spread over the
     threads (one block runs on this thread: no thread start-up). ``work`` is scratch
     (:func:`new_workspace` of as many episodes). Arrays are updated in place."""
+    _check_workspace(work, x.shape[0])
     if x.shape[0] <= LANES:
         _advance_range(0, x.shape[0], x, k, status, n_sub, adm, sp, tables, scen, active, acc,
                        np.empty((0, N_TRACE)), work[0])
@@ -865,3 +914,21 @@ def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, ta
         rewards[i] -= acc[i, M_J]
     observe(x, k, slot, tables, phase_rate, action, high, obs)
     return -1
+
+
+@njit(cache=True)
+def metric_rows(acc, status, index, table):
+    """Row r of ``table``: the metrics (METRIC_NAMES) of episode ``index[r]`` from its
+    accumulators ``acc`` and ``status`` — one compiled call instead of a dozen numpy ones."""
+    for r in range(index.shape[0]):
+        a, row = acc[index[r]], table[r]
+        duration = max(a[M_T_END], 1e-12)
+        for i in range(_VALUE_AT.shape[0]):
+            row[_VALUE_AT[i]] = a[_VALUE_COL[i]]
+        for i in range(_SUM_AT.shape[0]):
+            row[_SUM_AT[i]] = a[_SUM_A[i]] + a[_SUM_B[i]]
+        for i in range(_RMS_AT.shape[0]):
+            row[_RMS_AT[i]] = math.sqrt(a[_RMS_COL[i]] / duration)
+        for i in range(_ROOT_AT.shape[0]):
+            row[_ROOT_AT[i]] = math.sqrt(a[_ROOT_COL[i]])
+        row[_STABLE] = 1.0 if status[index[r]] != FAILED else 0.0

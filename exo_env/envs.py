@@ -10,7 +10,7 @@
 
 The physics is :mod:`exo_env.dynamics` (its docstring has the equations); a control step of
 the first two environments is one compiled call there (:func:`exo_env.dynamics.env_step`: map
-the actions, integrate, reward, observe) on preallocated arrays. Actions in [−1, 1] are mapped onto the
+the actions, integrate, reward, observe). Actions in [−1, 1] are mapped onto the
 parameter box log-uniformly by :func:`action_to_params` (inverse :func:`params_to_action`) —
 use them to feed a known parameter vector to an agent or to read a policy's action as
 parameters.

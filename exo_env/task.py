@@ -14,12 +14,10 @@ array([[  0.1,  50. ],
 
 from __future__ import annotations
 
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-from numba import njit
 
 from . import dynamics as D
 from .model import PackedScenarios, expand_admittance, simulate_batch, simulate_trace
@@ -49,41 +47,8 @@ def parameter_names(per_joint: bool = False) -> tuple[str, ...]:
     return tuple(f"{p}_{j}" for j in JOINTS for p in PARAM_NAMES) if per_joint else PARAM_NAMES
 
 
-def _metric_layout():
-    """(name, kind, accumulator columns) of every metric, in the order they are reported."""
-    layout = [("J", "value", (D.M_J,)), ("J_error", "sum", (D.M_J_ERR, D.M_J_ERR + 1)),
-              ("J_torque", "sum", (D.M_J_TRQ, D.M_J_TRQ + 1)), ("stable", "status", ()),
-              ("t_end", "value", (D.M_T_END,))]
-    for j, joint in enumerate(JOINTS):
-        layout += [(f"peak_T_int_{joint}", "value", (D.M_MAX_ABS_T + j,)),
-                   (f"min_T_int_{joint}", "value", (D.M_MIN_T + j,)),
-                   (f"max_T_int_{joint}", "value", (D.M_MAX_T + j,)),
-                   (f"rms_T_int_{joint}", "rms", (D.M_SQ_T + j,)),
-                   (f"rms_error_{joint}", "rms", (D.M_SQ_E + j,)),
-                   (f"peak_error_{joint}", "value", (D.M_MAX_ABS_E + j,)),
-                   (f"rms_inner_error_{joint}", "rms", (D.M_SQ_INNER + j,)),
-                   (f"rms_tau_e_{joint}", "rms", (D.M_SQ_TAU + j,)),
-                   (f"peak_torque_rate_{joint}", "root", (D.M_MAX_RATE + j,))]
-    return layout
-
-
-_METRICS = _metric_layout()
 #: The names of the metrics of an episode, in the order they are reported.
-METRIC_NAMES = tuple(name for name, _, _ in _METRICS)
-
-
-def _where(kind, part=0):
-    """(positions in the table, accumulator columns) of the metrics of one kind."""
-    pairs = [(i, cols[part]) for i, (_, k, cols) in enumerate(_METRICS) if k == kind]
-    return np.array([i for i, _ in pairs]), np.array([c for _, c in pairs])
-
-
-_VALUE_AT, _VALUE_COL = _where("value")
-_SUM_AT, _SUM_A = _where("sum", 0)
-_, _SUM_B = _where("sum", 1)
-_RMS_AT, _RMS_COL = _where("rms")
-_ROOT_AT, _ROOT_COL = _where("root")  # kept as a mean square: √ of the largest is the largest √
-_STABLE = METRIC_NAMES.index("stable")
+METRIC_NAMES = D.METRIC_NAMES
 
 
 def metric_table(acc: np.ndarray, status: np.ndarray, index=None) -> np.ndarray:
@@ -99,25 +64,8 @@ def metric_table(acc: np.ndarray, status: np.ndarray, index=None) -> np.ndarray:
     status = np.ascontiguousarray(status, dtype=np.int64)
     index = np.arange(len(status)) if index is None else np.asarray(index, dtype=np.int64)
     table = np.empty((len(index), len(METRIC_NAMES)))
-    _metric_rows(acc, status, index, table)
+    D.metric_rows(acc, status, index, table)
     return table
-
-
-@njit(cache=True)
-def _metric_rows(acc, status, index, table):
-    """metric_table, compiled: one small call instead of a dozen numpy ones."""
-    for r in range(index.shape[0]):
-        a, row = acc[index[r]], table[r]
-        duration = max(a[D.M_T_END], 1e-12)
-        for i in range(_VALUE_AT.shape[0]):
-            row[_VALUE_AT[i]] = a[_VALUE_COL[i]]
-        for i in range(_SUM_AT.shape[0]):
-            row[_SUM_AT[i]] = a[_SUM_A[i]] + a[_SUM_B[i]]
-        for i in range(_RMS_AT.shape[0]):
-            row[_RMS_AT[i]] = math.sqrt(a[_RMS_COL[i]] / duration)
-        for i in range(_ROOT_AT.shape[0]):
-            row[_ROOT_AT[i]] = math.sqrt(a[_ROOT_COL[i]])
-        row[_STABLE] = 1.0 if status[index[r]] != D.FAILED else 0.0
 
 
 def metric_columns(acc: np.ndarray, status: np.ndarray) -> dict[str, np.ndarray]:

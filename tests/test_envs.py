@@ -298,10 +298,11 @@ def test_tuning_env_sampled_context():
 
 # --- the native vector environment --------------------------------------------------------------
 def assert_same_step(native, sync):
+    """The same step to the last bit: the native env's lanes compute what single envs do."""
     obs_n, rew_n, term_n, trunc_n, info_n = native
     obs_s, rew_s, term_s, trunc_s, info_s = sync
-    np.testing.assert_allclose(obs_n, obs_s, rtol=1e-6, atol=1e-7)
-    np.testing.assert_allclose(rew_n, rew_s, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(obs_n, obs_s)
+    np.testing.assert_array_equal(rew_n, rew_s)
     np.testing.assert_array_equal(term_n, term_s)
     np.testing.assert_array_equal(trunc_n, trunc_s)
     assert sorted(info_n) == sorted(info_s)
@@ -309,7 +310,7 @@ def assert_same_step(native, sync):
         if value.dtype == object:
             assert list(info_n[key]) == list(value), key
         else:
-            np.testing.assert_allclose(info_n[key], value, rtol=1e-9, err_msg=key)
+            np.testing.assert_array_equal(info_n[key], value, err_msg=key)
 
 
 def test_vector_env_matches_sync_over_an_episode_and_autoreset():

@@ -258,22 +258,26 @@ def test_batch_results_do_not_depend_on_batch_composition():
     assert task(P[13]) == whole[13]
 
 
-def test_an_episode_gives_the_same_bits_in_every_lane_of_a_block():
+@pytest.mark.parametrize("scenario, per_joint", [
+    ("nominal", False), ("weak", True), (exo_env.sample_scenario(11), False)])
+def test_an_episode_gives_the_same_bits_in_every_lane_of_a_block(scenario, per_joint):
     """The kernels vectorise over the lanes of a block; a lane in the vector loop, in its
-    scalar remainder, or alone must give the same result to the last bit."""
-    task = exo_env.AdmittanceTask("nominal")
+    scalar remainder, or alone must give the same result to the last bit, whatever the size of
+    the batch and the lane's position in it."""
+    task = exo_env.AdmittanceTask(scenario, per_joint=per_joint)
     rng = np.random.default_rng(3)
+    n = D.LANES + 3
     P = np.exp(rng.uniform(np.log(task.bounds[:, 0]), np.log(task.bounds[:, 1]),
-                           (D.LANES + 3, 3)))
-    alone = task(P[0])
-    for position in range(D.LANES + 3):
-        batch = np.roll(P, position, axis=0)  # P[0] at this position
-        assert task(batch)[position] == alone
-    for size in range(1, 6):  # blocks of a few lanes take the lane-by-lane loops
-        assert task(P[:size])[0] == alone
+                           (n, task.dim)))
+    alone = np.array([task(p) for p in P])
+    for size in range(1, n + 1):
+        for shift in range(size):
+            order = np.roll(np.arange(size), shift)
+            np.testing.assert_array_equal(task(P[order]), alone[order],
+                                          err_msg=f"batch of {size}, shifted by {shift}")
 
 
-@pytest.mark.parametrize("limit", [1.0, 4.0, 30.0, 1e5])
+@pytest.mark.parametrize("limit", [1.0, 4.0, 30.0, 1e6])
 def test_vectorisable_sincos_matches_libm(limit):
     x = np.random.default_rng(0).uniform(-limit, limit, 200_001)
     x[:6] = [0.0, np.pi / 4, -np.pi / 2, np.pi, 1e-300, -0.0]
@@ -476,3 +480,35 @@ def test_the_chatter_limit_separates_gait_from_limit_cycles():
         chatter = task.rollout([0.3, 12.0, 52.0]).metrics
         assert not chatter["stable"] and chatter["t_end"] < 1.0
         assert max(chatter["peak_torque_rate_hip"], chatter["peak_torque_rate_knee"]) > limit
+
+
+def test_a_workspace_too_small_is_refused_not_overrun():
+    packed = PackedScenarios([NOMINAL], Weights())
+    n = D.LANES + 5
+    x = np.zeros((n, D.N_STATE))
+    k = np.zeros(n, np.int64)
+    status = np.zeros(n, np.int64)
+    acc = np.zeros((n, D.N_METRICS))
+    D.start_episodes(np.arange(n), x, k, status, packed.sp, packed.tables,
+                     np.zeros(n, np.int64), acc)
+    with pytest.raises(ValueError, match="new_workspace"):
+        D.advance_batch(x, k, status, 10, np.ones((n, 6)), packed.sp, packed.tables,
+                        np.zeros(n, np.int64), True, acc, D.new_workspace(1))
+    assert np.all(k == 0)
+
+
+def test_advancing_by_no_steps_changes_nothing():
+    packed = PackedScenarios([NOMINAL], Weights())
+    x = np.empty(D.N_STATE)
+    D.initial_state(packed.sp[0], packed.tables[0], x)
+    acc = np.empty(D.N_METRICS)
+    D.reset_metrics(acc)
+    x0 = x.copy()
+    k, status = D.advance(x, 0, 0, np.ones(6), packed.sp[0], packed.tables[0], True, acc,
+                          np.empty((0, D.N_TRACE)), D.new_workspace())
+    assert (k, status) == (0, D.RUNNING)
+    np.testing.assert_array_equal(x, x0)
+    horizon = NOMINAL.n_steps  # at the horizon already: finished, not stepped past the table
+    k, status = D.advance(x, horizon, 5, np.ones(6), packed.sp[0], packed.tables[0], True, acc,
+                          np.empty((0, D.N_TRACE)), D.new_workspace())
+    assert (k, status) == (horizon, D.FINISHED)
