@@ -68,18 +68,14 @@ def metric_table(acc: np.ndarray, status: np.ndarray, index=None) -> np.ndarray:
     return table
 
 
-def metric_columns(acc: np.ndarray, status: np.ndarray) -> dict[str, np.ndarray]:
-    """:func:`metric_table` as one array per metric (``stable`` a bool array)."""
-    table = metric_table(acc, status)
-    columns = {name: table[:, i] for i, name in enumerate(METRIC_NAMES)}
-    columns["stable"] = columns["stable"] == 1.0
-    return columns
-
-
 def metrics_from_accumulators(acc: np.ndarray, status: int) -> dict:
     """The metrics of :func:`metric_table` of one episode, as Python floats and a bool."""
-    row = metric_table(np.asarray(acc)[None, :], np.array([status]))[0].tolist()
-    metrics = dict(zip(METRIC_NAMES, row))
+    return _as_metrics(metric_table(np.asarray(acc)[None, :], np.array([status]))[0])
+
+
+def _as_metrics(row: np.ndarray) -> dict:
+    """A row of :func:`metric_table` as a dict of Python floats (``stable`` a bool)."""
+    metrics = dict(zip(METRIC_NAMES, row.tolist()))
     metrics["stable"] = metrics["stable"] == 1.0
     return metrics
 
@@ -209,11 +205,7 @@ class AdmittanceTask:
         arr, _ = self._validate(P)
         acc, status = self._run(arr)
         s = len(self.scenarios)
-        rows = []
-        for values in metric_table(acc, status).tolist():
-            metrics = dict(zip(METRIC_NAMES, values))
-            metrics["stable"] = metrics["stable"] == 1.0
-            rows.append(metrics)
+        rows = [_as_metrics(row) for row in metric_table(acc, status)]
         if s == 1:
             return rows
         return [rows[i * s:(i + 1) * s] for i in range(arr.shape[0])]
