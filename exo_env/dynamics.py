@@ -65,11 +65,11 @@ S_R1, S_R2, S_K1, S_K2, S_D1, S_D2 = range(16, 22)
 KP1, KP2, KV1, KV2, TAU1, TAU2, W_ACT, W_SENS = range(22, 30)
 # wearer's intent
 EFFORT, KH1, KH2, BH1, BH2, AMP1, AMP2, OFF1, OFF2, PHASE, CADENCE = range(30, 41)
-# gait, integration, safety limits, fitness weights
-STRIDE, DT, N_STEPS, G, QMIN1, QMIN2, QMAX1, QMAX2, VMAX, RATE_MAX, RATE_WIN = range(41, 52)
-RHO_E, RHO_T, J_CAP = range(52, 55)
+# gait, integration, safety limits, fitness weights (gravity is in the legs' coefficients)
+STRIDE, DT, N_STEPS, QMIN1, QMIN2, QMAX1, QMAX2, VMAX, RATE_MAX, RATE_WIN = range(41, 51)
+RHO_E, RHO_T, J_CAP = range(51, 54)
 #: gait Fourier coefficients in radians: hip a0, a1..aK, b1..bK, then the knee's
-COEF = 55
+COEF = 54
 N_HARM = 4
 N_COEF = 1 + 2 * N_HARM
 N_PARAMS = COEF + 2 * N_COEF
@@ -624,7 +624,7 @@ def _advance_block(episodes, x, k, status, n_sub, adm, sp, tables, scen, active,
             _record(trace, lane_k[0], bp[DT * L], bx, k1, ref_start)
         _rk4_lanes(bx, bdt, ref_mid, ref_end, bp, active, k1, k2, k3, k4, xt, n)
         _unstable_lanes(bx, bp, bacc, n, failed)
-        for i in range(n):  # the fitness so far: J, or the penalty of eq. (J_CAP · (2 − t/T))
+        for i in range(n):  # the fitness so far: J (capped), or the penalty J_CAP · (2 − t/T)
             lane_k[i] += 1
             dt, cap = bp[DT * L + i], bp[J_CAP * L + i]
             t = lane_k[i] * dt

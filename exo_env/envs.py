@@ -244,13 +244,11 @@ class _Episodes:
         if i >= 0:
             self._refuse(i, a)
 
-    def advance(self, n_sub=None) -> np.ndarray:
-        """Integrate every running episode over one control step (or ``n_sub`` integration
-        steps); returns each episode's reward −ΔJ (0 for episodes not running)."""
-        j_before = self.acc[:, D.M_J].copy()
-        D.advance_batch(self.x, self.k, self.status, self.n_sub if n_sub is None else n_sub,
-                        self.adm, self.sp, self.tables, self.slot, True, self.acc, self._work)
-        return j_before - self.acc[:, D.M_J]
+    def advance(self, n_sub: int):
+        """Integrate every running episode by ``n_sub`` integration steps (the tuning env's
+        whole walk; a control step of the others is :meth:`step`)."""
+        D.advance_batch(self.x, self.k, self.status, n_sub, self.adm, self.sp, self.tables,
+                        self.slot, True, self.acc, self._work)
 
     def step(self, actions):
         """:meth:`set_actions`, :meth:`advance` one control step and :meth:`observe`, in one

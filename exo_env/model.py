@@ -52,7 +52,6 @@ def pack(scenario: Scenario, weights: Weights) -> np.ndarray:
     sp[D.STRIDE] = scenario.gait.stride_time
     sp[D.DT] = sim.dt
     sp[D.N_STEPS] = scenario.n_steps
-    sp[D.G] = sim.gravity
     sp[[D.QMIN1, D.QMIN2]] = sim.angle_min
     sp[[D.QMAX1, D.QMAX2]] = sim.angle_max
     sp[D.VMAX] = sim.speed_limit

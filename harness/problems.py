@@ -131,8 +131,8 @@ def catalogue() -> dict[str, str]:
         lines[name] = f"seed paper {name}, {fn.dim}-D: {_first_line(fn.description)}"
     lines["F<n>-shifted"] = "F1 ... F8 with the optimum moved to a random point (origin bias)"
     lines["F<n>-rotated"] = "F1 ... F8 shifted and rotated"
-    lines["F<n>-shifted-i<k>"] = ("F<n>-shifted or F<n>-rotated-i<k>: instance k >= 1 of the "
-                                  "shift (without -i<k>: instance 1)")
+    lines["F<n>-shifted-i<k>"] = ("instance k >= 1 of the shift (also F<n>-rotated-i<k>; "
+                                  "without -i<k>: instance 1)")
     try:
         import exo_env
     except ImportError as exc:  # the task is still a name even if its package is broken here

@@ -39,7 +39,6 @@ from __future__ import annotations
 import hashlib
 import math
 import numbers
-import warnings
 from collections.abc import Callable
 
 import numpy as np
@@ -291,11 +290,10 @@ def instance_generator(name: str, instance: int) -> np.random.Generator:
 
 def shifted(
     fn: BenchmarkFunction,
-    instance: int | np.random.Generator | None = None,
+    instance: int | np.random.Generator = 1,
     *,
     rotate: bool = False,
     margin: float = 0.1,
-    seed: int | np.random.Generator | None = None,
 ) -> BenchmarkFunction:
     """``fn`` with its optimum moved to a random point of the box (optionally rotated).
 
@@ -303,8 +301,7 @@ def shifted(
     on every call and machine, derived from ``fn.name`` and the instance by
     :func:`instance_generator`, so different functions are moved differently. A
     ``numpy.random.Generator`` is drawn from as it is (the caller owns that stream; the name
-    plays no part). ``seed`` is the former name of ``instance``, still accepted with a
-    DeprecationWarning.
+    plays no part).
 
     The new optimum o is uniform in the box shrunk by ``margin`` of its width on each side
     (CEC-style: an optimum on the boundary would favour algorithms that clip). The new
@@ -320,17 +317,6 @@ def shifted(
     """
     if not isinstance(fn, BenchmarkFunction):
         raise ValueError(f"shifted() takes a BenchmarkFunction, got {type(fn).__name__}")
-    if seed is not None:
-        if instance is not None:
-            raise ValueError("shifted(): give instance or its former name seed, not both")
-        warnings.warn(
-            "shifted(..., seed=...) is deprecated: the argument is now called instance",
-            DeprecationWarning,
-            stacklevel=2,
-        )
-        instance = seed
-    if instance is None:
-        instance = 1
     if not 0 <= margin < 0.5:
         raise ValueError(f"margin must be in [0, 0.5), got {margin!r}")
     if isinstance(instance, np.random.Generator):

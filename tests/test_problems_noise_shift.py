@@ -149,13 +149,8 @@ def test_a_generator_instance_is_drawn_from_as_it_is():
     assert "random point" in a.description
 
 
-def test_seed_is_a_deprecated_alias_of_instance_and_bad_instances_raise():
+def test_bad_instances_raise():
     fn = benchmarks.get("F1", dim=4)
-    with pytest.warns(DeprecationWarning, match="instance"):
-        old = benchmarks.shifted(fn, seed=4)
-    np.testing.assert_array_equal(old.x_opt, benchmarks.shifted(fn, 4).x_opt)
-    with pytest.raises(ValueError, match="not both"):
-        benchmarks.shifted(fn, 4, seed=4)
     for bad in (-1, 1.5, True, "1"):
         with pytest.raises(ValueError, match="instance must be a non-negative integer"):
             benchmarks.shifted(fn, bad)
