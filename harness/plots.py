@@ -4,8 +4,11 @@
   interquartile band, per method; log-log where it suits (the distance to the optimum when the
   optimum is known, the raw value otherwise).
 - ``final_values.png``: box plots of the final best values per problem and method.
-- ``critical_difference.png``: the Friedman average ranks with the Nemenyi cliques
-  (``scikit_posthocs.critical_difference_diagram``).
+- ``critical_difference.png``: the Friedman average ranks with the Nemenyi cliques (Demšar,
+  JMLR 7, 2006): methods on a rank axis, a bar under each maximal group of neighbours the
+  post-hoc test cannot tell apart. Drawn here rather than with scikit-posthocs' diagram, which
+  places its bars in the iteration order of a set of names, so its PNG changed with Python's
+  hash seed from one process to the next.
 
 A figure is made in two steps, so that any process can draw it: a *job* (:func:`convergence_job`,
 :func:`boxplot_job`) reduces the study's tables to the few arrays the figure shows, as plain
@@ -37,8 +40,7 @@ changes what the figures leave to matplotlib (fonts, face colours, grid, the sav
 Drawing is kept cheap on purpose (a report has a figure per problem): fixed margins instead of
 ``tight_layout`` (which measures every text several times), titles and axis labels at fixed
 positions, no minor ticks, and powers of ten written with Unicode superscripts rather than
-mathtext (whose parser dominated the drawing time). Only the critical-difference diagram, whose
-labels scikit-posthocs places outside the axes, uses matplotlib's constrained layout.
+mathtext (whose parser dominated the drawing time).
 """
 
 from __future__ import annotations
@@ -194,21 +196,57 @@ def render(job: Job) -> bytes:
         return _png(drawers[job["kind"]](job))
 
 
-def critical_difference(ranks: pd.Series, posthoc: pd.DataFrame,
-                        style: str | None = None) -> bytes | None:
+def critical_difference(ranks: pd.Series, posthoc: pd.DataFrame, style: str | None = None,
+                        alpha: float = 0.05) -> bytes | None:
     """The critical-difference diagram's PNG, drawn as :func:`render` draws (in ``style``);
-    None when there is no post-hoc matrix to draw."""
+    None when there is no post-hoc matrix to draw. ``ranks``: average rank per method;
+    ``posthoc``: the Nemenyi p-values between methods."""
     if posthoc.empty or len(ranks) < 2:
         return None
-    import scikit_posthocs as sp
-
+    ordered = ranks.sort_values(kind="stable")
+    names = [str(m) for m in ordered.index]
+    values = ordered.to_numpy(dtype=float)
+    groups = nemenyi_cliques(names, posthoc, alpha)
     with _drawing_style(style_rc(style)):
-        fig = _figure(7.0, 0.6 + 0.32 * len(ranks), layout="constrained")
-        ax = fig.add_subplot()
-        sp.critical_difference_diagram(ranks, posthoc, ax=ax)
-        ax.set_title("average rank over problems (lower is better); "
-                     "bars join methods the Nemenyi test cannot tell apart", fontsize=9)
+        k = len(names)
+        fig = _figure(7.0, 1.2 + 0.22 * (k + len(groups)))
+        ax = fig.add_axes((0.02, 0.02, 0.96, 0.86))
+        ax.set_axis_off()
+        low, high = 1.0, max(float(k), math.ceil(values.max()))
+        ax.set_xlim(low - 2.6, high + 2.6)  # room for the labels beside the axis
+        ax.set_ylim(-(len(groups) + 1 + 0.9 * ((k + 1) // 2)), 0.8)
+        ax.plot([low, high], [0, 0], color="black", linewidth=1)
+        for r in range(int(low), int(high) + 1):
+            ax.plot([r, r], [0, 0.15], color="black", linewidth=1)
+            ax.text(r, 0.3, str(r), ha="center", va="bottom", fontsize=8)
+        left = (k + 1) // 2  # the better half labelled on the left, the rest on the right
+        for i, (name, value) in enumerate(zip(names, values)):
+            y = -(len(groups) + 1 + (i if i < left else k - 1 - i) * 0.9)
+            x_end = low - 0.3 if i < left else high + 0.3
+            ax.plot([value, value, x_end], [0, y, y], color="0.3", linewidth=0.8)
+            ax.text(x_end - 0.1 if i < left else x_end + 0.1, y, f"{name} ({value:.2f})",
+                    fontsize=8, va="center", ha="right" if i < left else "left")
+        for row, (a, b) in enumerate(groups):  # the cliques, just under the axis
+            y = -0.6 - row * 0.5
+            ax.plot([values[a] - 0.05, values[b] + 0.05], [y, y], color="black", linewidth=3)
+        fig.suptitle("average rank over problems (lower is better); bars join methods the "
+                     "Nemenyi test cannot tell apart", fontsize=9)
         return _png(fig)
+
+
+def nemenyi_cliques(names: list[str], posthoc: pd.DataFrame, alpha: float = 0.05
+                    ) -> list[tuple[int, int]]:
+    """The maximal runs ``(first, last)`` of ``names`` (in rank order) whose every pair the
+    Nemenyi test cannot tell apart (p ≥ ``alpha``); runs of one method are left out."""
+    p = posthoc.loc[names, names].to_numpy(dtype=float)
+    runs = []
+    for first in range(len(names)):
+        last = first
+        while last + 1 < len(names) and np.all(p[first:last + 1, last + 1] >= alpha):
+            last += 1
+        if last > first and not (runs and runs[-1][1] >= last):
+            runs.append((first, last))
+    return runs
 
 
 # --------------------------------------------------------------------------------------------

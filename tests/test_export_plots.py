@@ -283,3 +283,33 @@ def test_a_matplotlibrc_in_another_process_changes_only_opted_in_figures(tmp_pat
     assert draw() == here
     opted_in = draw(**{plots.STYLE_ENV: "user"})
     assert opted_in != here and corner(opted_in) == (255, 0, 0)
+
+
+def test_nemenyi_cliques_are_the_maximal_runs_the_test_cannot_separate():
+    names = ["a", "b", "c", "d"]
+    p = pd.DataFrame(0.01, index=names, columns=names)
+    for x, y in (("a", "b"), ("b", "c"), ("a", "c"), ("c", "d")):
+        p.loc[x, y] = p.loc[y, x] = 0.5
+    assert plots.nemenyi_cliques(names, p) == [(0, 2), (2, 3)]
+    assert plots.nemenyi_cliques(names, pd.DataFrame(0.01, index=names, columns=names)) == []
+
+
+def test_the_critical_difference_diagram_does_not_depend_on_the_hash_seed(tmp_path):
+    """scikit-posthocs' own diagram placed its bars in set order: a PNG per PYTHONHASHSEED."""
+    script = (
+        "import hashlib, pandas as pd\n"
+        "from harness import plots\n"
+        "names = ['izoa', 'zoa', 'pso', 'gwo', 'woa', 'random']\n"
+        "ranks = pd.Series([1.5, 2.5, 3.0, 3.2, 4.4, 5.4], index=names)\n"
+        "p = pd.DataFrame(0.3, index=names, columns=names)\n"
+        "p.loc['izoa', 'random'] = p.loc['random', 'izoa'] = 0.001\n"
+        "print(hashlib.sha256(plots.critical_difference(ranks, p)).hexdigest())\n"
+    )
+    digests = set()
+    for seed in ("0", "1", "2"):
+        env = {**os.environ, "PYTHONHASHSEED": seed}
+        env.pop("HARNESS_PLOT_STYLE", None)
+        out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                             text=True, check=True)
+        digests.add(out.stdout.strip())
+    assert len(digests) == 1
