@@ -505,6 +505,15 @@ def _record(trace, k, dt, x, dx, ref):
     row[T_J] = x[X_COST * L]
 
 
+@njit(cache=True, inline="always")
+def _gather_ref(out, flat, base, offset, n):
+    """Lane i of ``out`` takes the reference row at ``flat[base[i] + offset:]``."""
+    for i in range(n):
+        b = base[i] + offset
+        for f in range(N_REF):
+            out[f * LANES + i] = flat[b + f]
+
+
 # --- moving episodes in and out of a block -----------------------------------------------------
 @njit(cache=True)
 def _put(block, lane, values, n_fields):
@@ -612,12 +621,16 @@ def _advance_block(episodes, x, k, status, n_sub, adm, sp, tables, scen, active,
         for i in range(n):
             bdt[f * L + i] = bp[DT * L + i]
     record = trace.shape[0] > 0
+    flat = tables.reshape(-1)
+    rows = tables.shape[1]
+    base = np.empty(L, np.int64)
+    for i in range(n):
+        base[i] = (lane_scen[i] * rows + 2 * lane_k[i]) * N_REF
+    _gather_ref(ref_start, flat, base, 0, n)
     while n > 0:
-        for i in range(n):
-            row = 2 * lane_k[i]
-            for h in range(3):
-                for f in range(N_REF):
-                    bref[(h * N_REF + f) * L + i] = tables[scen[lane_ep[i]], row + h, f]
+        # the reference at t + dt/2 and t + dt (the start is the last step's end)
+        _gather_ref(ref_mid, flat, base, N_REF, n)
+        _gather_ref(ref_end, flat, base, 2 * N_REF, n)
         derivative_lanes(bx, bp, ref_start, active, k1, n)
         _sample_lanes(bx, k1, bp, bacc, n)  # the metrics sample the start of the step
         if record:
@@ -628,9 +641,14 @@ def _advance_block(episodes, x, k, status, n_sub, adm, sp, tables, scen, active,
             lane_k[i] += 1
             dt, cap = bp[DT * L + i], bp[J_CAP * L + i]
             t = lane_k[i] * dt
-            penalty = cap * (2.0 - t / (bp[N_STEPS * L + i] * dt))
-            bacc[M_J * L + i] = penalty if failed[i] else min(bx[X_COST * L + i], cap)
+            if failed[i]:
+                bacc[M_J * L + i] = cap * (2.0 - t / (bp[N_STEPS * L + i] * dt))
+            else:
+                bacc[M_J * L + i] = min(bx[X_COST * L + i], cap)
             bacc[M_T_END * L + i] = t
+            base[i] += 2 * N_REF
+        for j in range(N_REF * L):
+            ref_start[j] = ref_end[j]
         for i in range(n - 1, -1, -1):  # from the top, so that a lane moved down is done
             if not (failed[i] or lane_k[i] >= lane_stop[i]):
                 continue
@@ -648,7 +666,10 @@ def _advance_block(episodes, x, k, status, n_sub, adm, sp, tables, scen, active,
                 _move_lane(bdt, last, i, N_STATE)
                 _move_lane(bp, last, i, N_LANE_PARAMS)
                 _move_lane(bacc, last, i, N_METRICS)
+                for f in range(N_REF):
+                    ref_start[f * L + i] = ref_start[f * L + last]
                 lane_ep[i], lane_k[i], lane_stop[i] = lane_ep[last], lane_k[last], lane_stop[last]
+                base[i] = base[last]
             n -= 1
 
 
@@ -810,14 +831,20 @@ def advance_batch(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work)
 
 
 @njit(cache=True)
+def _start(i, x, k, status, sp, tables, scen, acc):
+    """Put episode i at the start of scenario ``scen[i]``."""
+    s = scen[i]
+    initial_state(sp[s], tables[s], x[i])
+    reset_metrics(acc[i])
+    k[i] = 0
+    status[i] = RUNNING
+
+
+@njit(cache=True)
 def start_episodes(index, x, k, status, sp, tables, scen, acc):
     """Put every episode i in ``index`` at the start of scenario ``scen[i]``."""
     for i in index:
-        s = scen[i]
-        initial_state(sp[s], tables[s], x[i])
-        reset_metrics(acc[i])
-        k[i] = 0
-        status[i] = RUNNING
+        _start(i, x, k, status, sp, tables, scen, acc)
 
 
 @njit(cache=True)
@@ -898,11 +925,13 @@ def observe(x, k, slot, tables, phase_rate, action, high, obs):
 
 @njit(cache=True)
 def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot, acc,
-             work, phase_rate, high, rewards, obs):
+             work, phase_rate, high, restart, centre, rewards, obs, terminated, truncated):
     """One control step of every episode: take the actions (:func:`set_actions`), advance
     ``n_sub`` integration steps (:func:`advance_batch`), write each episode's reward −ΔJ (0 if
-    it was not running) and its observation (:func:`observe`). Returns the first running
-    episode whose action is not finite (nothing changed), or −1."""
+    it was not running), restart the episodes flagged in ``restart`` (ended ones: they are not
+    advanced; action 0, admittance ``centre``), then write every observation (:func:`observe`)
+    and the flags (``terminated``: failed, ``truncated``: at its horizon). Returns the first
+    running episode whose action is not finite (nothing changed), or −1."""
     bad = set_actions(actions, status, log_lo, log_span, action, adm)
     if bad >= 0:
         return bad
@@ -912,8 +941,30 @@ def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, ta
     advance_batch(x, k, status, n_sub, adm, sp, tables, slot, True, acc, work)
     for i in range(n):
         rewards[i] -= acc[i, M_J]
+        if restart[i]:
+            _start(i, x, k, status, sp, tables, slot, acc)
+            action[i, :] = 0.0
+            adm[i, :] = centre
+        terminated[i] = status[i] == FAILED
+        truncated[i] = status[i] == FINISHED
     observe(x, k, slot, tables, phase_rate, action, high, obs)
     return -1
+
+
+@njit(cache=True)
+def _metric_row(a, failed, row):
+    """The metrics (METRIC_NAMES, in order) of one episode into ``row``, from its accumulators
+    ``a`` and whether it ``failed``."""
+    duration = max(a[M_T_END], 1e-12)
+    for i in range(_VALUE_AT.shape[0]):
+        row[_VALUE_AT[i]] = a[_VALUE_COL[i]]
+    for i in range(_SUM_AT.shape[0]):
+        row[_SUM_AT[i]] = a[_SUM_A[i]] + a[_SUM_B[i]]
+    for i in range(_RMS_AT.shape[0]):
+        row[_RMS_AT[i]] = math.sqrt(a[_RMS_COL[i]] / duration)
+    for i in range(_ROOT_AT.shape[0]):
+        row[_ROOT_AT[i]] = math.sqrt(a[_ROOT_COL[i]])
+    row[_STABLE] = 0.0 if failed else 1.0
 
 
 @njit(cache=True)
@@ -921,14 +972,13 @@ def metric_rows(acc, status, index, table):
     """Row r of ``table``: the metrics (METRIC_NAMES) of episode ``index[r]`` from its
     accumulators ``acc`` and ``status`` — one compiled call instead of a dozen numpy ones."""
     for r in range(index.shape[0]):
-        a, row = acc[index[r]], table[r]
-        duration = max(a[M_T_END], 1e-12)
-        for i in range(_VALUE_AT.shape[0]):
-            row[_VALUE_AT[i]] = a[_VALUE_COL[i]]
-        for i in range(_SUM_AT.shape[0]):
-            row[_SUM_AT[i]] = a[_SUM_A[i]] + a[_SUM_B[i]]
-        for i in range(_RMS_AT.shape[0]):
-            row[_RMS_AT[i]] = math.sqrt(a[_RMS_COL[i]] / duration)
-        for i in range(_ROOT_AT.shape[0]):
-            row[_ROOT_AT[i]] = math.sqrt(a[_ROOT_COL[i]])
-        row[_STABLE] = 1.0 if status[index[r]] != FAILED else 0.0
+        _metric_row(acc[index[r]], status[index[r]] == FAILED, table[r])
+
+
+@njit(cache=True)
+def metric_columns(acc, status, mask, table):
+    """Column i of ``table`` (METRIC_NAMES × episodes): the metrics of episode i where
+    ``mask[i]``; the other columns are left as they are (the vector env's infos)."""
+    for i in range(mask.shape[0]):
+        if mask[i]:
+            _metric_row(acc[i], status[i] == FAILED, table[:, i])

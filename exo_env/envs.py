@@ -148,6 +148,7 @@ class _Episodes:
         self.params = self.adm[:, :self.dim]  # a view: d = 3 shares (M_d, B_d, K_d)
         self._centre_adm = self.adm[0].copy()  # the admittance at action 0
         self.scenario: list[Scenario | None] = [None] * n
+        self.names = np.full(n, None, dtype=object)  # the scenarios' names (for infos)
         self.phase_rate = np.zeros(n)  # dt / stride: gait phase per integration step
         self.slot = np.full(n, -1, np.int64)
         self.sp = np.zeros((0, D.N_PARAMS))
@@ -157,21 +158,28 @@ class _Episodes:
         self._users: list[int] = []  # slot -> number of episodes reading it
         self._high = np.concatenate([_OBS_HIGH, np.ones(self.dim)])
         self._work = D.new_workspace(n)
+        self._no_restart = np.zeros(n, dtype=bool)
 
     # --- starting episodes ---------------------------------------------------------------------
     def start(self, index, scenarios):
         """Put the episodes ``index`` (an int or an array) at t = 0 of their ``scenarios`` (one
         each, or one for all), parameters at the centre of the box."""
+        index = self.assign(index, scenarios)
+        D.start_episodes(index, self.x, self.k, self.status, self.sp, self.tables, self.slot,
+                         self.acc)
+        self.action[index] = 0.0
+        self.adm[index] = self._centre_adm
+
+    def assign(self, index, scenarios) -> np.ndarray:
+        """Give the episodes ``index`` their ``scenarios`` (one each, or one for all) for their
+        next start, without starting them (:meth:`step` restarts). Returns the index array."""
         index = np.atleast_1d(np.asarray(index, dtype=np.int64))
         if isinstance(scenarios, Scenario):
             scenarios = [scenarios] * len(index)
         for i, scenario in zip(index.tolist(), scenarios):
             if scenario is not self.scenario[i]:  # (a restart of the same one keeps its slot)
                 self._assign(i, scenario)
-        D.start_episodes(index, self.x, self.k, self.status, self.sp, self.tables, self.slot,
-                         self.acc)
-        self.action[index] = 0.0
-        self.adm[index] = self._centre_adm
+        return index
 
     def _assign(self, i, scenario: Scenario):
         """Give episode i ``scenario``: check its step count, load it into a bank slot."""
@@ -194,6 +202,7 @@ class _Episodes:
         self._users[slot] += 1
         self.slot[i] = slot
         self.scenario[i] = scenario
+        self.names[i] = scenario.name
         self.phase_rate[i] = scenario.sim.dt / scenario.gait.stride_time
 
     def _load(self, scenario) -> int:
@@ -250,18 +259,25 @@ class _Episodes:
         D.advance_batch(self.x, self.k, self.status, n_sub, self.adm, self.sp, self.tables,
                         self.slot, True, self.acc, self._work)
 
-    def step(self, actions):
-        """:meth:`set_actions`, :meth:`advance` one control step and :meth:`observe`, in one
-        compiled call. Returns (rewards, observations)."""
+    def step(self, actions, restart=None):
+        """:meth:`set_actions`, :meth:`advance` one control step, restart the (ended) episodes
+        flagged in the bool array ``restart`` (in the scenarios :meth:`assign` gave them) and
+        :meth:`observe`, in one compiled call. Returns (rewards, observations, terminated,
+        truncated)."""
         a = self._actions(actions)
-        rewards = np.empty(self.n)
-        obs = np.empty((self.n, D.OBS_P + self.dim), np.float32)
+        n = self.n
+        rewards = np.empty(n)
+        obs = np.empty((n, D.OBS_P + self.dim), np.float32)
+        terminated = np.empty(n, dtype=bool)
+        truncated = np.empty(n, dtype=bool)
         i = D.env_step(a, self._log_lo, self._log_span, self.action, self.x, self.k,
                        self.status, self.n_sub, self.adm, self.sp, self.tables, self.slot,
-                       self.acc, self._work, self.phase_rate, self._high, rewards, obs)
+                       self.acc, self._work, self.phase_rate, self._high,
+                       self._no_restart if restart is None else restart, self._centre_adm,
+                       rewards, obs, terminated, truncated)
         if i >= 0:
             self._refuse(i, a)
-        return rewards, obs
+        return rewards, obs, terminated, truncated
 
     def observe(self) -> np.ndarray:
         """The observations (n, 10 + d) as float32, clipped into the observation box."""
@@ -276,6 +292,13 @@ class _Episodes:
     def metric_table(self, index) -> np.ndarray:
         """The metrics of the episodes ``index`` (rows; columns as ``METRIC_NAMES``)."""
         return metric_table(self.acc, self.status, index)
+
+    def metric_columns(self, mask) -> np.ndarray:
+        """The metrics as columns (METRIC_NAMES × episodes) of the episodes where ``mask``,
+        zero elsewhere."""
+        table = np.zeros((len(METRIC_NAMES), self.n))
+        D.metric_columns(self.acc, self.status, mask, table)
+        return table
 
     def draw(self, renderer, i):
         """Draw episode i with ``renderer`` (a :class:`exo_env.render.LegRenderer`)."""
@@ -486,9 +509,8 @@ class ExoAdmittanceEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         if ep.status[0] != D.RUNNING:
             gym.logger.warn("step() called after the episode ended; call reset() first.")
-        rewards, obs = ep.step(action)
-        status = ep.status[0]
-        terminated, truncated = bool(status == D.FAILED), bool(status == D.FINISHED)
+        rewards, obs, terminated, truncated = ep.step(action)
+        terminated, truncated = bool(terminated[0]), bool(truncated[0])
         info = {"params": ep.params[0].copy(), "stable": not terminated}
         if terminated or truncated:
             info.update(ep.metrics(0))
@@ -534,7 +556,12 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._ep = _Episodes(self.num_envs, self.bounds, self.weights, self.control_dt)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
-        self._autoreset = np.zeros(self.num_envs, dtype=bool)
+        self._autoreset = np.zeros(self.num_envs, dtype=bool)  # ended at the last step
+        self._any_autoreset = False
+        sample = isinstance(self.scenario, str) and self.scenario == "sample"
+        self._restart_scenario = None if sample else get_scenario(self.scenario)
+        self._metric_keys = [(key, f"_{key}", row) for row, key in enumerate(METRIC_NAMES)
+                             if key != "stable"]  # ("stable" is in every step's infos)
         self._every = np.ones(self.num_envs, dtype=bool)
         self._every.flags.writeable = False
         self._all_reset = False
@@ -572,10 +599,11 @@ class ExoAdmittanceVectorEnv(VectorEnv):
                 self._rngs[i], _ = seeding.np_random(seeds[i])
         self._ep.start(index, [_resolve(choice, self._rng(i)) for i in index.tolist()])
         self._autoreset[mask] = False
+        self._any_autoreset = bool(self._autoreset.any())
         self._all_reset = all(s is not None for s in self._ep.scenario)
         obs = self._ep.observe()
-        started = mask.copy()
-        return obs, self._infos(np.zeros(n, dtype=bool), started)
+        stable = self._ep.status != D.FAILED
+        return obs, self._infos(stable, np.zeros(n, dtype=bool), False, mask.copy(), True)
 
     def step(self, actions):
         ep = self._ep
@@ -583,39 +611,39 @@ class ExoAdmittanceVectorEnv(VectorEnv):
             never = [i for i, s in enumerate(ep.scenario) if s is None]
             raise gym.error.ResetNeeded(
                 f"call reset() before step(): sub-environments {never[:8]} were never reset")
-        restart = self._autoreset  # (replaced below, not changed in place)
-        rewards, obs = ep.step(actions)
-        if restart.any():  # next-step autoreset: these episodes ended at the last step
-            index = np.flatnonzero(restart)
-            ep.start(index, [_resolve(self.scenario, self._rng(i)) for i in index.tolist()])
-            obs[restart] = ep.observe()[restart]
-        terminated = ep.status == D.FAILED
-        truncated = ep.status == D.FINISHED
+        # next-step autoreset: the episodes that ended at the last step restart in this one's
+        # compiled call, in the constructor's scenario (a fresh sample for "sample")
+        restart, any_restart = self._autoreset, self._any_autoreset
+        if any_restart:
+            index = np.flatnonzero(restart).tolist()
+            if self._restart_scenario is None:
+                ep.assign(index, [sample_scenario(self._rng(i)) for i in index])
+            else:
+                ep.assign(index, self._restart_scenario)
+        rewards, obs, terminated, truncated = ep.step(actions, restart)
         ended = terminated | truncated
-        self._autoreset = ended
-        return obs, rewards, terminated, truncated, self._infos(ended, restart)
+        any_ended = bool(ended.any())
+        self._autoreset, self._any_autoreset = ended, any_ended
+        return (obs, rewards, terminated, truncated,
+                self._infos(~terminated, ended, any_ended, restart, any_restart))
 
-    def _infos(self, ended, started):
+    def _infos(self, stable, ended, any_ended, started, any_started):
         """The infos SyncVectorEnv would assemble from the single environments': arrays with
         ``_key`` masks (read-only when shared between keys)."""
-        n, ep = self.num_envs, self._ep
+        ep = self._ep
         infos = {"params": ep.params.copy(), "_params": self._every,
-                 "stable": ep.status != D.FAILED, "_stable": self._every}
-        if started.any():
-            names = np.full(n, None, dtype=object)
-            for i in np.flatnonzero(started):
-                names[i] = ep.scenario[i].name
+                 "stable": stable, "_stable": self._every}
+        if any_started:
+            names = ep.names.copy()
+            names[~started] = None
             infos["scenario"], infos["_scenario"] = names, started.copy()
-        index = np.flatnonzero(ended)
-        if index.size:  # the metrics of the episodes that ended, 0 elsewhere
-            table = np.zeros((len(METRIC_NAMES), n))
-            table[:, index] = ep.metric_table(index).T
+        if any_ended:  # the metrics of the episodes that ended, 0 elsewhere
+            table = ep.metric_columns(ended)
             mask = ended.copy()
             mask.flags.writeable = False
-            for key, values in zip(METRIC_NAMES, table):
-                if key not in infos:  # ("stable" is there already, for every episode)
-                    infos[key] = values
-                    infos[f"_{key}"] = mask
+            for key, mask_key, row in self._metric_keys:
+                infos[key] = table[row]
+                infos[mask_key] = mask
         return infos
 
     def render(self):

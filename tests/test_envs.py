@@ -370,6 +370,31 @@ def test_vector_env_matches_sync_with_sampled_patients_and_seed_lists():
     assert [s.name for s in native._ep.scenario] == ["weak", "sampled", "sampled", "weak"]
 
 
+def test_vector_env_autoreset_returns_to_the_constructors_scenario():
+    # reset options pick the scenario of one episode only: the episodes restarted by autoreset
+    # (inside the native env's compiled step) get the constructor's, as SyncVectorEnv's do
+    n = 20
+    native = gym.make_vec("ExoAdmittance-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    sync = gym.make_vec("ExoAdmittance-v0", num_envs=n, vectorization_mode="sync")
+    obs_n, _ = native.reset(seed=7, options={"scenario": "weak"})
+    obs_s, _ = sync.reset(seed=7, options={"scenario": "weak"})
+    np.testing.assert_array_equal(obs_n, obs_s)
+    rng = np.random.default_rng(3)
+    restarted = 0
+    for _ in range(300):  # wild actions: many episodes fail, the others reach the horizon
+        actions = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        out_n, out_s = native.step(actions), sync.step(actions)
+        assert_same_step(out_n, out_s)
+        if "_scenario" in out_s[4]:
+            names = out_n[4]["scenario"][out_n[4]["_scenario"]]
+            assert set(names) == {"nominal"}
+            restarted += len(names)
+    assert restarted >= n // 2
+    assert {s.name for s in native.unwrapped._ep.scenario} <= {"weak", "nominal"}
+    native.close()
+    sync.close()
+
+
 def test_vector_env_shares_packed_scenarios():
     env = ExoAdmittanceVectorEnv(16)
     env.reset(seed=0)
