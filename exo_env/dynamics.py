@@ -859,6 +859,9 @@ def simulate_trace(adm, sp, table, active, trace, acc):
 
 
 # --- environment steps (the kernels of exo_env.envs) ---------------------------------------------
+#: rows of env_step's flags
+F_TERMINATED, F_TRUNCATED, F_ENDED, F_STABLE = range(4)
+
 # One compiled call per step instead of a dozen numpy ones: done with numpy, mapping the actions
 # and assembling the observation took longer than the physics of a 64-episode step. They live
 # here, not in envs.py, because numba's cache of a kernel is invalidated only by edits of the
@@ -925,16 +928,17 @@ def observe(x, k, slot, tables, phase_rate, action, high, obs):
 
 @njit(cache=True)
 def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot, acc,
-             work, phase_rate, high, restart, centre, rewards, obs, terminated, truncated):
+             work, phase_rate, high, restart, centre, rewards, obs, flags):
     """One control step of every episode: take the actions (:func:`set_actions`), advance
     ``n_sub`` integration steps (:func:`advance_batch`), write each episode's reward −ΔJ (0 if
     it was not running), restart the episodes flagged in ``restart`` (ended ones: they are not
     advanced; action 0, admittance ``centre``), then write every observation (:func:`observe`)
-    and the flags (``terminated``: failed, ``truncated``: at its horizon). Returns the first
-    running episode whose action is not finite (nothing changed), or −1."""
+    and the rows of ``flags`` (:data:`F_TERMINATED`: failed, :data:`F_TRUNCATED`: at its
+    horizon, :data:`F_ENDED`: either, :data:`F_STABLE`: not failed). Returns (the first running
+    episode whose action is not finite, or −1 — then nothing changed; the number ended)."""
     bad = set_actions(actions, status, log_lo, log_span, action, adm)
     if bad >= 0:
-        return bad
+        return bad, 0
     n = x.shape[0]
     for i in range(n):
         rewards[i] = acc[i, M_J]
@@ -945,10 +949,14 @@ def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, ta
             _start(i, x, k, status, sp, tables, slot, acc)
             action[i, :] = 0.0
             adm[i, :] = centre
-        terminated[i] = status[i] == FAILED
-        truncated[i] = status[i] == FINISHED
+    n_ended = 0
+    for i in range(n):
+        failed, finished = status[i] == FAILED, status[i] == FINISHED
+        flags[F_TERMINATED, i], flags[F_TRUNCATED, i] = failed, finished
+        flags[F_ENDED, i], flags[F_STABLE, i] = failed or finished, not failed
+        n_ended += failed or finished
     observe(x, k, slot, tables, phase_rate, action, high, obs)
-    return -1
+    return -1, n_ended
 
 
 @njit(cache=True)

@@ -262,22 +262,21 @@ class _Episodes:
     def step(self, actions, restart=None):
         """:meth:`set_actions`, :meth:`advance` one control step, restart the (ended) episodes
         flagged in the bool array ``restart`` (in the scenarios :meth:`assign` gave them) and
-        :meth:`observe`, in one compiled call. Returns (rewards, observations, terminated,
-        truncated)."""
+        :meth:`observe`, in one compiled call. Returns (rewards, observations, flags, number
+        ended): flags' rows are terminated, truncated, ended and stable (``D.F_*``)."""
         a = self._actions(actions)
         n = self.n
         rewards = np.empty(n)
         obs = np.empty((n, D.OBS_P + self.dim), np.float32)
-        terminated = np.empty(n, dtype=bool)
-        truncated = np.empty(n, dtype=bool)
-        i = D.env_step(a, self._log_lo, self._log_span, self.action, self.x, self.k,
-                       self.status, self.n_sub, self.adm, self.sp, self.tables, self.slot,
-                       self.acc, self._work, self.phase_rate, self._high,
-                       self._no_restart if restart is None else restart, self._centre_adm,
-                       rewards, obs, terminated, truncated)
+        flags = np.empty((4, n), dtype=bool)
+        i, n_ended = D.env_step(a, self._log_lo, self._log_span, self.action, self.x, self.k,
+                                self.status, self.n_sub, self.adm, self.sp, self.tables,
+                                self.slot, self.acc, self._work, self.phase_rate, self._high,
+                                self._no_restart if restart is None else restart,
+                                self._centre_adm, rewards, obs, flags)
         if i >= 0:
             self._refuse(i, a)
-        return rewards, obs, terminated, truncated
+        return rewards, obs, flags, n_ended
 
     def observe(self) -> np.ndarray:
         """The observations (n, 10 + d) as float32, clipped into the observation box."""
@@ -509,8 +508,8 @@ class ExoAdmittanceEnv(gym.Env):
             raise gym.error.ResetNeeded("call reset() before step()")
         if ep.status[0] != D.RUNNING:
             gym.logger.warn("step() called after the episode ended; call reset() first.")
-        rewards, obs, terminated, truncated = ep.step(action)
-        terminated, truncated = bool(terminated[0]), bool(truncated[0])
+        rewards, obs, flags, _ = ep.step(action)
+        terminated, truncated = bool(flags[D.F_TERMINATED, 0]), bool(flags[D.F_TRUNCATED, 0])
         info = {"params": ep.params[0].copy(), "stable": not terminated}
         if terminated or truncated:
             info.update(ep.metrics(0))
@@ -620,12 +619,11 @@ class ExoAdmittanceVectorEnv(VectorEnv):
                 ep.assign(index, [sample_scenario(self._rng(i)) for i in index])
             else:
                 ep.assign(index, self._restart_scenario)
-        rewards, obs, terminated, truncated = ep.step(actions, restart)
-        ended = terminated | truncated
-        any_ended = bool(ended.any())
-        self._autoreset, self._any_autoreset = ended, any_ended
-        return (obs, rewards, terminated, truncated,
-                self._infos(~terminated, ended, any_ended, restart, any_restart))
+        rewards, obs, flags, n_ended = ep.step(actions, restart)
+        ended = flags[D.F_ENDED]
+        self._autoreset, self._any_autoreset = ended, n_ended > 0
+        return (obs, rewards, flags[D.F_TERMINATED], flags[D.F_TRUNCATED],
+                self._infos(flags[D.F_STABLE], ended, n_ended > 0, restart, any_restart))
 
     def _infos(self, stable, ended, any_ended, started, any_started):
         """The infos SyncVectorEnv would assemble from the single environments': arrays with

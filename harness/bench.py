@@ -18,7 +18,8 @@ Figures (``--only`` takes the group names in brackets):
           number of steps, actions drawn beforehand from each env's seeded action space,
           reset on termination or truncation).
 [vector]  the native vector env (``vector_entry_point``), 64 envs, env-steps/s, against
-          ``SyncVectorEnv`` of 64 of ours.
+          ``SyncVectorEnv`` of 64 of ours: 1 000 steps from a seeded reset (with autoreset:
+          about four episodes per env; the reset is under 1% of a native run), seeded actions.
 [mealpy]  wall time of zoa, pso, gwo and woa on F1 (30-D, 18 030 evaluations, population 30)
           against mealpy 3's ``Original*`` at the same budget (its epochs set so that its
           schedule matches: ZOA evaluates 2 x pop per epoch, the others pop), each objective
@@ -97,7 +98,7 @@ class Settings:
             return cls(quick, cores, repeats or 3, 128, 1, 2000, 64, 40, 1,
                        ("--runs", str(study_runs or 1), "--problems", "F1", "--methods", "izoa",
                         "pso"), repeats or 1)
-        return cls(quick, cores, repeats or 5, 512, 3, 10000, 64, 200, 3,
+        return cls(quick, cores, repeats or 5, 512, 3, 10000, 64, 1000, 3,
                    ("--runs", str(study_runs or STUDY_RUNS)), repeats or 3)
 
 
