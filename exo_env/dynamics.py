@@ -878,26 +878,40 @@ def params_from_actions(a, log_lo, log_span, out):
 
 
 @njit(cache=True)
-def set_actions(actions, status, log_lo, log_span, action, adm):
-    """Episode i, if running, takes ``actions[i]``, clipped to [−1, 1], into ``action[i]``;
-    the others keep theirs. Then every episode's admittance ``adm[i]`` (hip M_d, B_d, K_d, then
-    the knee's) follows from its action. Returns the first running episode whose action is not
-    finite, having changed nothing, or −1."""
-    n, d = actions.shape
-    for i in range(n):
-        for j in range(d):
-            if status[i] == RUNNING and not math.isfinite(actions[i, j]):
-                return i
-    for i in range(n):
+def _first_bad_action(actions, status, lo, hi):
+    """The first running episode in lo..hi−1 whose action is not finite, or −1."""
+    for i in range(lo, hi):
+        if status[i] == RUNNING:
+            for j in range(actions.shape[1]):
+                if not math.isfinite(actions[i, j]):
+                    return i
+    return -1
+
+
+@njit(cache=True)
+def _set_actions_range(actions, status, log_lo, log_span, action, adm, lo, hi):
+    """:func:`set_actions` for the episodes lo..hi−1, whose actions are known to be finite."""
+    d = actions.shape[1]
+    for i in range(lo, hi):
         if status[i] == RUNNING:
             for j in range(d):
                 action[i, j] = min(max(actions[i, j], -1.0), 1.0)
-    params = np.empty((n, d))
-    params_from_actions(action, log_lo, log_span, params)
-    for i in range(n):
-        for j in range(6):
-            adm[i, j] = params[i, j % d]  # d = 3: the same parameters at both joints
-    return -1
+        for j in range(6):  # d = 3: the same parameters at both joints
+            c = j % d
+            adm[i, j] = math.exp(log_lo[c] + 0.5 * (action[i, c] + 1.0) * log_span[c])
+
+
+@njit(cache=True)
+def set_actions(actions, status, log_lo, log_span, action, adm):
+    """Episode i, if running, takes ``actions[i]``, clipped to [−1, 1], into ``action[i]``;
+    the others keep theirs. Then every episode's admittance ``adm[i]`` (hip M_d, B_d, K_d, then
+    the knee's) follows from its action (the map of :func:`params_from_actions`). Returns the
+    first running episode whose action is not finite, having changed nothing, or −1."""
+    n = actions.shape[0]
+    bad = _first_bad_action(actions, status, 0, n)
+    if bad < 0:
+        _set_actions_range(actions, status, log_lo, log_span, action, adm, 0, n)
+    return bad
 
 
 @njit(cache=True)
@@ -909,10 +923,9 @@ def _box(v, high):
 
 
 @njit(cache=True)
-def observe(x, k, slot, tables, phase_rate, action, high, obs):
-    """The observation of every episode i into ``obs[i]`` (float32), clipped into ±``high``:
-    a failed run may end beyond the box, or non-finite."""
-    for i in range(x.shape[0]):
+def _observe_range(x, k, slot, tables, phase_rate, action, high, obs, lo, hi):
+    """:func:`observe` for the episodes lo..hi−1."""
+    for i in range(lo, hi):
         xi, ref, o = x[i], tables[slot[i], 2 * k[i]], obs[i]
         for j in range(2):
             o[OBS_Q + j] = _box(xi[X_QE + j], high[OBS_Q + j])
@@ -927,6 +940,50 @@ def observe(x, k, slot, tables, phase_rate, action, high, obs):
 
 
 @njit(cache=True)
+def observe(x, k, slot, tables, phase_rate, action, high, obs):
+    """The observation of every episode i into ``obs[i]`` (float32), clipped into ±``high``:
+    a failed run may end beyond the box, or non-finite."""
+    _observe_range(x, k, slot, tables, phase_rate, action, high, obs, 0, x.shape[0])
+
+
+@njit(cache=True)
+def _step_range(lo, hi, actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables,
+                slot, acc, work, phase_rate, high, restart, centre, rewards, obs, flags):
+    """:func:`env_step` of the episodes lo..hi−1 (at most LANES: one block, in ``work``, a row
+    of the workspace). Returns how many of them ended."""
+    _set_actions_range(actions, status, log_lo, log_span, action, adm, lo, hi)
+    for i in range(lo, hi):
+        rewards[i] = acc[i, M_J]
+    _advance_range(lo, hi, x, k, status, n_sub, adm, sp, tables, slot, True, acc,
+                   np.empty((0, N_TRACE)), work)
+    n_ended = 0
+    for i in range(lo, hi):
+        rewards[i] -= acc[i, M_J]
+        if restart[i]:
+            _start(i, x, k, status, sp, tables, slot, acc)
+            action[i, :] = 0.0
+            adm[i, :] = centre
+        failed, finished = status[i] == FAILED, status[i] == FINISHED
+        flags[F_TERMINATED, i], flags[F_TRUNCATED, i] = failed, finished
+        flags[F_ENDED, i], flags[F_STABLE, i] = failed or finished, not failed
+        n_ended += failed or finished
+    _observe_range(x, k, slot, tables, phase_rate, action, high, obs, lo, hi)
+    return n_ended
+
+
+@njit(cache=True, parallel=True)
+def _step_blocks(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot,
+                 acc, work, phase_rate, high, restart, centre, rewards, obs, flags):
+    n = x.shape[0]
+    ended = np.zeros((n + LANES - 1) // LANES, np.int64)
+    for b in prange(ended.shape[0]):
+        ended[b] = _step_range(b * LANES, min(n, (b + 1) * LANES), actions, log_lo, log_span,
+                               action, x, k, status, n_sub, adm, sp, tables, slot, acc, work[b],
+                               phase_rate, high, restart, centre, rewards, obs, flags)
+    return ended.sum()
+
+
+@njit(cache=True)
 def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot, acc,
              work, phase_rate, high, restart, centre, rewards, obs, flags):
     """One control step of every episode: take the actions (:func:`set_actions`), advance
@@ -934,28 +991,22 @@ def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, ta
     it was not running), restart the episodes flagged in ``restart`` (ended ones: they are not
     advanced; action 0, admittance ``centre``), then write every observation (:func:`observe`)
     and the rows of ``flags`` (:data:`F_TERMINATED`: failed, :data:`F_TRUNCATED`: at its
-    horizon, :data:`F_ENDED`: either, :data:`F_STABLE`: not failed). Returns (the first running
+    horizon, :data:`F_ENDED`: either, :data:`F_STABLE`: not failed). All of it block by block,
+    the blocks spread over the threads as in :func:`advance_batch`. Returns (the first running
     episode whose action is not finite, or −1 — then nothing changed; the number ended)."""
-    bad = set_actions(actions, status, log_lo, log_span, action, adm)
+    n = x.shape[0]
+    _check_workspace(work, n)
+    bad = _first_bad_action(actions, status, 0, n)
     if bad >= 0:
         return bad, 0
-    n = x.shape[0]
-    for i in range(n):
-        rewards[i] = acc[i, M_J]
-    advance_batch(x, k, status, n_sub, adm, sp, tables, slot, True, acc, work)
-    for i in range(n):
-        rewards[i] -= acc[i, M_J]
-        if restart[i]:
-            _start(i, x, k, status, sp, tables, slot, acc)
-            action[i, :] = 0.0
-            adm[i, :] = centre
-    n_ended = 0
-    for i in range(n):
-        failed, finished = status[i] == FAILED, status[i] == FINISHED
-        flags[F_TERMINATED, i], flags[F_TRUNCATED, i] = failed, finished
-        flags[F_ENDED, i], flags[F_STABLE, i] = failed or finished, not failed
-        n_ended += failed or finished
-    observe(x, k, slot, tables, phase_rate, action, high, obs)
+    if n <= LANES:
+        n_ended = _step_range(0, n, actions, log_lo, log_span, action, x, k, status, n_sub, adm,
+                              sp, tables, slot, acc, work[0], phase_rate, high, restart, centre,
+                              rewards, obs, flags)
+    else:
+        n_ended = _step_blocks(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp,
+                               tables, slot, acc, work, phase_rate, high, restart, centre,
+                               rewards, obs, flags)
     return -1, n_ended
 
 
