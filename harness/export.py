@@ -32,6 +32,10 @@ problem's files written under another id by an older version of this scheme.
 The improvements are those visible at the stored checkpoints (log-spaced, ~10 per decade, and the
 budget), so fixed-target plots are as fine as those checkpoints; every run ends with a line at
 its last evaluation. Failed and refused runs are left out, as in the report.
+
+Noisy problems (F3 and its variants): ``raw_y`` is the best *noisy* value the method saw, as
+IOHprofiler's own loggers record it. The noise-free value at the run's best point (``best_clean``,
+which the report's statistics compare) is not part of the format; it stays in ``runs.csv``.
 """
 
 from __future__ import annotations
