@@ -36,11 +36,13 @@ How it is made fast:
   :func:`leg_coefficients` when a scenario is packed, not at every derivative.
 * **Tables.** The prescribed gait and the wearer's intent (with its feed-forward torque) depend
   on time only, so they are tabulated once per scenario at the half-steps that RK4 visits
-  (:func:`reference_table`) and read back.
+  (:func:`reference_table`) and read back; a block copies each lane's rows once per step,
+  contiguously, and a step's end is the next one's start.
 * **No Python, no JIT per call.** Kernels are compiled with ``cache=True`` (a fresh process
   loads them from ``__pycache__``), ``error_model="numpy"`` (a division by zero gives inf for
   the safety supervisor to catch, instead of a branch that blocks vectorisation), and
-  :func:`advance_batch` spreads the blocks over threads.
+  :func:`advance_batch` spreads the blocks over threads. An environment step is one call too
+  (:func:`env_step`): each block takes its actions, integrates, restarts and observes.
 
 The layout constants below index the packed parameter vector (:func:`exo_env.model.pack`), the
 state and the metrics. They live in this file on purpose: numba freezes globals into its cache,
