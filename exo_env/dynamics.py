@@ -876,12 +876,19 @@ def params_from_actions(a, log_lo, log_span, out):
     m, d = a.shape
     for i in range(m):
         for j in range(d):
-            out[i, j] = math.exp(log_lo[j] + 0.5 * (a[i, j] + 1.0) * log_span[j])
+            out[i, j] = _param_of_action(a[i, j], log_lo[j], log_span[j])
+
+
+@njit(cache=True, inline="always")
+def _param_of_action(a, log_lo, log_span):
+    """The one formula of the action → parameter map (the environments and action_to_params)."""
+    return math.exp(log_lo + 0.5 * (a + 1.0) * log_span)
 
 
 @njit(cache=True)
-def _first_bad_action(actions, status, lo, hi):
-    """The first running episode in lo..hi−1 whose action is not finite, or −1."""
+def first_bad_action(actions, status, lo, hi):
+    """The first running episode in lo..hi−1 whose action (row of ``actions``) is not finite,
+    or −1."""
     for i in range(lo, hi):
         if status[i] == RUNNING:
             for j in range(actions.shape[1]):
@@ -900,7 +907,7 @@ def _set_actions_range(actions, status, log_lo, log_span, action, adm, lo, hi):
                 action[i, j] = min(max(actions[i, j], -1.0), 1.0)
         for j in range(6):  # d = 3: the same parameters at both joints
             c = j % d
-            adm[i, j] = math.exp(log_lo[c] + 0.5 * (action[i, c] + 1.0) * log_span[c])
+            adm[i, j] = _param_of_action(action[i, c], log_lo[c], log_span[c])
 
 
 @njit(cache=True)
@@ -910,7 +917,7 @@ def set_actions(actions, status, log_lo, log_span, action, adm):
     the knee's) follows from its action (the map of :func:`params_from_actions`). Returns the
     first running episode whose action is not finite, having changed nothing, or −1."""
     n = actions.shape[0]
-    bad = _first_bad_action(actions, status, 0, n)
+    bad = first_bad_action(actions, status, 0, n)
     if bad < 0:
         _set_actions_range(actions, status, log_lo, log_span, action, adm, 0, n)
     return bad
@@ -998,7 +1005,7 @@ def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, ta
     episode whose action is not finite, or −1 — then nothing changed; the number ended)."""
     n = x.shape[0]
     _check_workspace(work, n)
-    bad = _first_bad_action(actions, status, 0, n)
+    bad = first_bad_action(actions, status, 0, n)
     if bad >= 0:
         return bad, 0
     if n <= LANES:

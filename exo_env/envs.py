@@ -10,10 +10,10 @@
 
 The physics is :mod:`exo_env.dynamics` (its docstring has the equations); a control step of
 the first two environments is one compiled call there (:func:`exo_env.dynamics.env_step`: map
-the actions, integrate, reward, observe). Actions in [−1, 1] are mapped onto the
-parameter box log-uniformly by :func:`action_to_params` (inverse :func:`params_to_action`) —
-use them to feed a known parameter vector to an agent or to read a policy's action as
-parameters.
+the actions, integrate, reward, restart what an autoreset restarts, observe). Actions in
+[−1, 1] are mapped onto the parameter box log-uniformly by :func:`action_to_params` (inverse
+:func:`params_to_action`) — use them to feed a known parameter vector to an agent or to read a
+policy's action as parameters.
 
     >>> import gymnasium as gym
     >>> from exo_env.envs import params_to_action
@@ -240,6 +240,15 @@ class _Episodes:
     # --- stepping -------------------------------------------------------------------------------
     def _actions(self, actions) -> np.ndarray:
         return np.asarray(actions, dtype=float).reshape(self.n, self.dim)
+
+    def actions(self, actions) -> np.ndarray:
+        """The actions (n, d) as float64, checked: a non-finite action of a running episode
+        raises ValueError naming it."""
+        a = self._actions(actions)
+        i = D.first_bad_action(a, self.status, 0, self.n)
+        if i >= 0:
+            self._refuse(i, a)
+        return a
 
     def _refuse(self, i, actions):
         where = f" (env {i})" if self.n > 1 else ""
@@ -527,15 +536,16 @@ class ExoAdmittanceEnv(gym.Env):
 class ExoAdmittanceVectorEnv(VectorEnv):
     """``num_envs`` copies of :class:`ExoAdmittanceEnv` stepped together.
 
-    All episodes advance in one compiled call, parallel over the batch
-    (:func:`exo_env.dynamics.advance_batch`). Same arguments, spaces (batched), rewards and
+    A step is one compiled call, parallel over blocks of episodes
+    (:func:`exo_env.dynamics.env_step`). Same arguments, spaces (batched), rewards and
     info keys as the single environment, and the semantics of Gymnasium's ``SyncVectorEnv``:
     next-step autoreset (the step after an episode ends resets it, returning its first
     observation with reward 0 and both flags False; the action is ignored), ``reset(seed=s)``
     seeds episode i with s + i (a list gives one seed per episode), reset options apply to
-    every episode (``"reset_mask"`` resets only some). An autoreset episode starts the
-    constructor's scenario (a fresh sample for ``"sample"``). ``render()`` returns a tuple of
-    frames.
+    every episode (``"reset_mask"`` resets only some; the infos then fill only those). An
+    autoreset episode starts ``self.scenario`` (the constructor's; a fresh sample for
+    ``"sample"``). One difference from SyncVectorEnv's infos: the ``_key`` masks are read-only,
+    and one array may serve several keys. ``render()`` returns a tuple of frames.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100,
@@ -557,8 +567,6 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=bool)  # ended at the last step
         self._any_autoreset = False
-        sample = isinstance(self.scenario, str) and self.scenario == "sample"
-        self._restart_scenario = None if sample else get_scenario(self.scenario)
         self._metric_keys = [(key, f"_{key}", row) for row, key in enumerate(METRIC_NAMES)
                              if key != "stable"]  # ("stable" is in every step's infos)
         self._every = np.ones(self.num_envs, dtype=bool)
@@ -601,8 +609,13 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         self._any_autoreset = bool(self._autoreset.any())
         self._all_reset = all(s is not None for s in self._ep.scenario)
         obs = self._ep.observe()
-        stable = self._ep.status != D.FAILED
-        return obs, self._infos(stable, np.zeros(n, dtype=bool), False, mask.copy(), True)
+        # as SyncVectorEnv's: only the episodes reset have infos
+        infos = {"params": np.where(mask[:, None], self._ep.params, 0.0), "_params": mask.copy(),
+                 "stable": mask.copy(), "_stable": mask.copy()}
+        names = self._ep.names.copy()
+        names[~mask] = None
+        infos["scenario"], infos["_scenario"] = names, mask.copy()
+        return obs, infos
 
     def step(self, actions):
         ep = self._ep
@@ -611,14 +624,15 @@ class ExoAdmittanceVectorEnv(VectorEnv):
             raise gym.error.ResetNeeded(
                 f"call reset() before step(): sub-environments {never[:8]} were never reset")
         # next-step autoreset: the episodes that ended at the last step restart in this one's
-        # compiled call, in the constructor's scenario (a fresh sample for "sample")
+        # compiled call, in self.scenario (a fresh sample for "sample")
         restart, any_restart = self._autoreset, self._any_autoreset
         if any_restart:
+            actions = ep.actions(actions)  # refused before anything changes, the RNGs included
             index = np.flatnonzero(restart).tolist()
-            if self._restart_scenario is None:
+            if isinstance(self.scenario, str) and self.scenario == "sample":
                 ep.assign(index, [sample_scenario(self._rng(i)) for i in index])
             else:
-                ep.assign(index, self._restart_scenario)
+                ep.assign(index, get_scenario(self.scenario))
         rewards, obs, flags, n_ended = ep.step(actions, restart)
         ended = flags[D.F_ENDED]
         self._autoreset, self._any_autoreset = ended, n_ended > 0
@@ -626,8 +640,8 @@ class ExoAdmittanceVectorEnv(VectorEnv):
                 self._infos(flags[D.F_STABLE], ended, n_ended > 0, restart, any_restart))
 
     def _infos(self, stable, ended, any_ended, started, any_started):
-        """The infos SyncVectorEnv would assemble from the single environments': arrays with
-        ``_key`` masks (read-only when shared between keys)."""
+        """The infos of a step, as SyncVectorEnv would assemble them from the single
+        environments': arrays with ``_key`` masks (read-only; one may serve several keys)."""
         ep = self._ep
         infos = {"params": ep.params.copy(), "_params": self._every,
                  "stable": stable, "_stable": self._every}

@@ -305,6 +305,10 @@ def assert_same_step(native, sync):
     np.testing.assert_array_equal(rew_n, rew_s)
     np.testing.assert_array_equal(term_n, term_s)
     np.testing.assert_array_equal(trunc_n, trunc_s)
+    assert_same_infos(info_n, info_s)
+
+
+def assert_same_infos(info_n, info_s):
     assert sorted(info_n) == sorted(info_s)
     for key, value in info_s.items():
         if value.dtype == object:
@@ -393,6 +397,71 @@ def test_vector_env_autoreset_returns_to_the_constructors_scenario():
     assert {s.name for s in native.unwrapped._ep.scenario} <= {"weak", "nominal"}
     native.close()
     sync.close()
+
+
+@pytest.mark.parametrize("scenario, reset_options", [("sample", {}),
+                                                     ("nominal", {"scenario": "fast-cadence"})])
+def test_vector_env_refusing_an_action_with_an_autoreset_pending_changes_nothing(
+        scenario, reset_options):
+    # the autoreset's new scenario (for "sample" a draw from the env's RNG) must not be taken
+    # before the actions are checked: after the refusal both envs go on alike
+    n = 4
+    native = gym.make_vec("ExoAdmittance-v0", num_envs=n, scenario=scenario,
+                          vectorization_mode="vector_entry_point")
+    sync = gym.make_vec("ExoAdmittance-v0", num_envs=n, scenario=scenario,
+                        vectorization_mode="sync")
+    native.reset(seed=5, options=dict(reset_options))
+    sync.reset(seed=5, options=dict(reset_options))
+    rng = np.random.default_rng(0)
+    for _ in range(2000):  # until env 0 runs and another env has just ended
+        actions = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        actions[0] = 0.0  # (the centre of the box is stable)
+        out_n, out_s = native.step(actions), sync.step(actions)
+        assert_same_step(out_n, out_s)
+        ended = out_s[2] | out_s[3]
+        if ended[1:].any() and not ended[0]:
+            break
+    else:
+        pytest.fail("no episode ended")
+    bad = np.zeros((n, 3), np.float32)
+    bad[0, 1] = np.nan
+    for env in (native, sync):
+        with pytest.raises(ValueError):
+            env.step(bad)
+    mask = np.zeros(n, dtype=bool)
+    mask[0] = True
+    obs_n, info_n = native.reset(options={"reset_mask": mask})
+    obs_s, info_s = sync.reset(options={"reset_mask": mask.copy()})
+    np.testing.assert_array_equal(obs_n, obs_s)
+    assert_same_infos(info_n, info_s)
+    for _ in range(5):
+        actions = np.zeros((n, 3), np.float32)
+        assert_same_step(native.step(actions), sync.step(actions))
+
+
+def test_vector_env_masked_reset_infos_and_a_changed_scenario_attribute_match_sync():
+    n = 5
+    native = gym.make_vec("ExoAdmittance-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    sync = gym.make_vec("ExoAdmittance-v0", num_envs=n, vectorization_mode="sync")
+    _, info_n = native.reset(seed=1)
+    _, info_s = sync.reset(seed=1)
+    assert_same_infos(info_n, info_s)
+    mask = np.array([False, True, False, True, False])
+    _, info_n = native.reset(options={"reset_mask": mask, "scenario": "weak"})
+    _, info_s = sync.reset(options={"reset_mask": mask.copy(), "scenario": "weak"})
+    assert_same_infos(info_n, info_s)  # only the episodes reset have infos
+    # autoreset restarts into the env's scenario attribute, read when the episode restarts
+    native.unwrapped.scenario = "heavy-tall"
+    sync.set_attr("scenario", "heavy-tall")
+    rng = np.random.default_rng(2)
+    restarted = set()
+    for _ in range(300):
+        actions = rng.uniform(-1, 1, (n, 3)).astype(np.float32)
+        out_n, out_s = native.step(actions), sync.step(actions)
+        assert_same_step(out_n, out_s)
+        if "_scenario" in out_n[4]:
+            restarted |= set(out_n[4]["scenario"][out_n[4]["_scenario"]])
+    assert restarted == {"heavy-tall"}
 
 
 def test_vector_env_shares_packed_scenarios():
