@@ -20,6 +20,8 @@ Figures (``--only`` takes the group names in brackets):
 [vector]  the native vector env (``vector_entry_point``), 64 envs, env-steps/s, against
           ``SyncVectorEnv`` of 64 of ours: 1 000 steps from a seeded reset (with autoreset:
           about four episodes per env; the reset is under 1% of a native run), seeded actions.
+          With Stable-Baselines3 installed, also (no target) :class:`exo_env.sb3.ExoVecEnv`
+          against SB3's ``DummyVecEnv`` of 64 single envs, what ``make_vec_env`` builds.
 [mealpy]  wall time of zoa, pso, gwo and woa on F1 (30-D, 18 030 evaluations, population 30)
           against mealpy 3's ``Original*`` at the same budget (its epochs set so that its
           schedule matches: ZOA evaluates 2 x pop per epoch, the others pop), each objective
@@ -407,6 +409,50 @@ def bench_vector(b: Bench) -> None:
               ratio, ">= 20x", _judge(ratio >= 20), _spread([n / t for t in times["native"]]),
               f"{s.vec_steps} vector steps (autoreset) each, seeded random actions, numba "
               f"threads {threads}, median of {s.repeats}, interleaved{one}"))
+    _bench_sb3_vec_env(b)
+
+
+def _bench_sb3_vec_env(b: Bench) -> None:
+    """For Stable-Baselines3 users: exo_env.sb3.ExoVecEnv against SB3's DummyVecEnv of single
+    envs (what ``make_vec_env`` builds). No target: the issue does not set one."""
+    try:
+        from stable_baselines3.common.vec_env import DummyVecEnv
+    except ImportError:
+        return  # (the rl extra is not installed)
+    import gymnasium as gym
+    import numpy as np
+
+    from exo_env.sb3 import ExoVecEnv
+
+    s = b.settings
+    envs = {"ours": ExoVecEnv(s.vec_envs),
+            "dummy": DummyVecEnv([lambda: gym.make("exo_env:ExoAdmittance-v0")
+                                  for _ in range(s.vec_envs)])}
+    rng = np.random.default_rng(SEED)
+    actions = [rng.uniform(-1, 1, (s.vec_envs, 3)).astype(np.float32)
+               for _ in range(s.vec_steps)]
+
+    def run(env):
+        env.seed(SEED)
+        env.reset()
+        for a in actions:
+            env.step(a)
+
+    for env in envs.values():
+        run(env)  # warm-up
+    times = _interleaved({name: (lambda e=env: run(e)) for name, env in envs.items()},
+                         s.repeats)
+    for env in envs.values():
+        env.close()
+    n = s.vec_steps * s.vec_envs
+    ours, dummy = n / _median(times["ours"]), n / _median(times["dummy"])
+    b.add(Row("sb3_vec_env", f"SB3 VecEnv, {s.vec_envs} envs, env-steps/s: ExoVecEnv vs "
+              "DummyVecEnv", ours, "env-steps/s", dummy,
+              f"SB3 DummyVecEnv of {s.vec_envs} ExoAdmittance-v0", ours / dummy, "", "INFO",
+              _spread([n / t for t in times["ours"]]),
+              f"exo_env.sb3.ExoVecEnv; {s.vec_steps} steps from a seeded reset (SB3 resets "
+              f"ended episodes in the step), seeded random actions, median of {s.repeats}, "
+              "interleaved"))
 
 
 class _Counted:

@@ -1,0 +1,133 @@
+"""The native vector environment as a Stable-Baselines3 ``VecEnv``.
+
+SB3 does not take Gymnasium's ``VectorEnv``: ``make_vec_env("ExoAdmittance-v0", n_envs=64)``
+builds a ``DummyVecEnv`` that steps 64 single environments one after the other.
+:class:`ExoVecEnv` gives SB3 the same episodes from :class:`exo_env.envs.ExoAdmittanceVectorEnv`
+(one compiled call per step):
+
+    >>> from stable_baselines3 import PPO
+    >>> from stable_baselines3.common.vec_env import VecMonitor
+    >>> from exo_env.sb3 import ExoVecEnv
+    >>> env = VecMonitor(ExoVecEnv(64, scenario="sample"))
+    >>> model = PPO("MlpPolicy", env, n_steps=64, seed=0).learn(8192)
+
+It follows SB3's conventions, as ``DummyVecEnv`` of ``gym.make("ExoAdmittance-v0", **kwargs)``
+does, with the same numbers to the last bit for the same seeds and actions:
+  * an episode that ends is reset in the same step: the observation returned is the new
+    episode's first one, the last is in ``infos[i]["terminal_observation"]``;
+  * ``infos[i]["TimeLimit.truncated"]`` marks an episode cut at its horizon (not failed);
+  * rewards are float32, and ``infos`` is a list of one dict per environment, holding what the
+    single environment's info holds ("params", "stable", and the metrics when the episode ends);
+  * ``seed(s)`` seeds environment i with s + i at the next ``reset()``.
+
+The environments are one object, so ``get_attr`` returns its attribute for every index, and
+``set_attr`` and ``env_method`` apply to all of them at once.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+try:
+    from stable_baselines3.common.vec_env import VecEnv
+except ImportError as err:  # pragma: no cover - depends on the installation
+    raise ImportError("exo_env.sb3 needs Stable-Baselines3: pip install "
+                      "'exo-admittance-toolkit[rl]'") from err
+
+from .envs import ExoAdmittanceVectorEnv
+from .task import METRIC_NAMES
+
+__all__ = ["ExoVecEnv"]
+
+_METRICS = [key for key in METRIC_NAMES if key != "stable"]  # ("stable" is in every info)
+
+
+class ExoVecEnv(VecEnv):
+    """``num_envs`` episodes of ``ExoAdmittance-v0`` for Stable-Baselines3. Keyword arguments
+    are those of :class:`exo_env.envs.ExoAdmittanceEnv` (``scenario``, ``per_joint``,
+    ``weights``, ``bounds``, ``control_dt``, ``render_mode``); ``venv`` is the Gymnasium vector
+    environment underneath."""
+
+    def __init__(self, num_envs: int = 1, **env_kwargs):
+        self.venv = ExoAdmittanceVectorEnv(num_envs, **env_kwargs)
+        super().__init__(self.venv.num_envs, self.venv.single_observation_space,
+                         self.venv.single_action_space)
+        self._actions: np.ndarray | None = None
+
+    # --- the VecEnv interface ----------------------------------------------------------------
+    def reset(self) -> np.ndarray:
+        n = self.num_envs
+        groups: dict[str, list[int]] = {}  # the environments with the same reset options
+        for i, options in enumerate(self._options):
+            groups.setdefault(repr(sorted((options or {}).items())), []).append(i)
+        for index in groups.values():
+            mask = np.zeros(n, dtype=bool)
+            mask[index] = True
+            seeds = [self._seeds[i] if mask[i] else None for i in range(n)]
+            obs, infos = self.venv.reset(
+                seed=seeds, options={**(self._options[index[0]] or {}), "reset_mask": mask})
+            for i in index:
+                self.reset_infos[i] = self._reset_info(infos, i)
+        self._reset_seeds()
+        self._reset_options()
+        return obs
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = actions
+
+    def step_wait(self):
+        if self._actions is None:
+            raise RuntimeError("step_wait() without step_async(actions)")
+        actions, self._actions = self._actions, None
+        obs, rewards, terminated, truncated, info = self.venv.step(actions)
+        dones = terminated | truncated
+        params, stable = info["params"], info["stable"]
+        infos = [{"params": params[i], "stable": bool(stable[i]),
+                  "TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
+                 for i in range(self.num_envs)]
+        if dones.any():  # SB3 resets in the same step: keep the last observation and metrics
+            ended = np.flatnonzero(dones)
+            for i in ended.tolist():
+                infos[i].update({key: float(info[key][i]) for key in _METRICS})
+                infos[i]["terminal_observation"] = obs[i].copy()
+            new_obs, reset_info = self.venv.reset(options={"reset_mask": dones})
+            obs[dones] = new_obs[dones]
+            for i in ended.tolist():
+                self.reset_infos[i] = self._reset_info(reset_info, i)
+        return obs, rewards.astype(np.float32), dones, infos
+
+    def close(self) -> None:
+        self.venv.close()
+
+    def get_images(self):
+        if self.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        return list(self.venv.render())
+
+    def get_attr(self, attr_name: str, indices=None) -> list[Any]:
+        return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+
+    def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        self._all(indices, "set_attr")
+        setattr(self.venv, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
+        self._all(indices, "env_method")
+        result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
+        return [result] * self.num_envs
+
+    def env_is_wrapped(self, wrapper_class, indices=None) -> list[bool]:
+        return [False] * len(self._get_indices(indices))
+
+    # --- helpers -----------------------------------------------------------------------------
+    def _all(self, indices, what: str) -> None:
+        if sorted(self._get_indices(indices)) != list(range(self.num_envs)):
+            raise ValueError(f"{what}: the environments of an ExoVecEnv are one object; it "
+                             f"applies to all of them (indices=None), got indices={indices!r}")
+
+    @staticmethod
+    def _reset_info(infos: dict, i: int) -> dict:
+        """What the single environment's reset() returns as its info."""
+        return {"params": infos["params"][i], "stable": True, "scenario": infos["scenario"][i]}
