@@ -83,10 +83,9 @@ class ExoVecEnv(VecEnv):
         actions, self._actions = self._actions, None
         obs, rewards, terminated, truncated, info = self.venv.step(actions)
         dones = terminated | truncated
-        params, stable = info["params"], info["stable"]
-        infos = [{"params": params[i], "stable": bool(stable[i]),
-                  "TimeLimit.truncated": bool(truncated[i] and not terminated[i])}
-                 for i in range(self.num_envs)]
+        infos = [{"params": params, "stable": stable, "TimeLimit.truncated": cut}
+                 for params, stable, cut in zip(info["params"], info["stable"].tolist(),
+                                                (truncated & ~terminated).tolist())]
         if dones.any():  # SB3 resets in the same step: keep the last observation and metrics
             ended = np.flatnonzero(dones)
             for i in ended.tolist():
