@@ -239,7 +239,11 @@ class _Episodes:
 
     # --- stepping -------------------------------------------------------------------------------
     def _actions(self, actions) -> np.ndarray:
-        return np.asarray(actions, dtype=float).reshape(self.n, self.dim)
+        a = np.asarray(actions, dtype=float)
+        if a.shape != (self.n, self.dim) and not (self.n == 1 and a.shape == (self.dim,)):
+            shape = f"({self.dim},)" if self.n == 1 else f"({self.n}, {self.dim})"
+            raise ValueError(f"actions must have shape {shape}, got {a.shape}")
+        return a.reshape(self.n, self.dim)
 
     def actions(self, actions) -> np.ndarray:
         """The actions (n, d) as float64, checked: a non-finite action of a running episode
@@ -573,6 +577,11 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         self._every.flags.writeable = False
         self._all_reset = False
         self._renderers = None
+
+    @property
+    def current_scenarios(self) -> tuple[Scenario | None, ...]:
+        """The scenario of each current episode (None for one never reset)."""
+        return tuple(self._ep.scenario)
 
     def _rng(self, i):
         if self._rngs[i] is None:

@@ -20,8 +20,11 @@ does, with the same numbers to the last bit for the same seeds and actions:
     single environment's info holds ("params", "stable", and the metrics when the episode ends);
   * ``seed(s)`` seeds environment i with s + i at the next ``reset()``.
 
-The environments are one object, so ``get_attr`` returns its attribute for every index, and
-``set_attr`` and ``env_method`` apply to all of them at once.
+The environments are one object: ``get_attr`` returns its attribute for every index (the
+single environment's spaces for ``observation_space`` and ``action_space``, and each episode's
+scenario for ``current_scenario``); ``set_attr`` and ``env_method`` apply to all of them at
+once (``set_attr("scenario", ...)`` sets the scenario of the episodes that start next), and
+``env_method("reset" | "step")`` is refused: use the VecEnv's own.
 """
 
 from __future__ import annotations
@@ -54,14 +57,18 @@ class ExoVecEnv(VecEnv):
         self.venv = ExoAdmittanceVectorEnv(num_envs, **env_kwargs)
         super().__init__(self.venv.num_envs, self.venv.single_observation_space,
                          self.venv.single_action_space)
+        self.metadata["render_fps"] = self.venv.metadata["render_fps"]
         self._actions: np.ndarray | None = None
 
     # --- the VecEnv interface ----------------------------------------------------------------
     def reset(self) -> np.ndarray:
         n = self.num_envs
-        groups: dict[str, list[int]] = {}  # the environments with the same reset options
-        for i, options in enumerate(self._options):
-            groups.setdefault(repr(sorted((options or {}).items())), []).append(i)
+        if len(self._options) < n:
+            raise ValueError(f"set_options() needs a dict or a list of num_envs={n} dicts, got "
+                             f"{len(self._options)}")
+        groups: dict[int, list[int]] = {}  # environments sharing one options dict reset together
+        for i, options in enumerate(self._options[:n]):
+            groups.setdefault(id(options), []).append(i)
         for index in groups.values():
             mask = np.zeros(n, dtype=bool)
             mask[index] = True
@@ -106,7 +113,15 @@ class ExoVecEnv(VecEnv):
         return list(self.venv.render())
 
     def get_attr(self, attr_name: str, indices=None) -> list[Any]:
-        return [getattr(self.venv, attr_name)] * len(self._get_indices(indices))
+        indices = list(self._get_indices(indices))
+        if attr_name == "current_scenario":
+            return [self.venv.current_scenarios[i] for i in indices]
+        single = {"observation_space": self.venv.single_observation_space,
+                  "action_space": self.venv.single_action_space,
+                  "metadata": {key: value for key, value in self.venv.metadata.items()
+                               if key != "autoreset_mode"}}  # (this one resets in the step)
+        value = single[attr_name] if attr_name in single else getattr(self.venv, attr_name)
+        return [value] * len(indices)
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
         self._all(indices, "set_attr")
@@ -114,6 +129,9 @@ class ExoVecEnv(VecEnv):
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs):
         self._all(indices, "env_method")
+        if method_name in ("reset", "step"):
+            raise ValueError(f"env_method({method_name!r}) would bypass the same-step reset: "
+                             f"call the VecEnv's own {method_name}()")
         result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
         return [result] * self.num_envs
 

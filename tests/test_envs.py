@@ -474,6 +474,14 @@ def test_vector_env_shares_packed_scenarios():
     assert env._ep.tables.shape[0] <= 16
 
 
+def test_vector_env_rejects_actions_of_the_wrong_shape():
+    env = ExoAdmittanceVectorEnv(3)
+    env.reset(seed=0)
+    for actions in (np.zeros(9), np.zeros((3, 2)), np.zeros((1, 3))):
+        with pytest.raises(ValueError, match=r"shape \(3, 3\)"):
+            env.step(actions)
+
+
 def test_vector_env_rejects_non_finite_actions_naming_the_env():
     env = ExoAdmittanceVectorEnv(3)
     env.reset(seed=0)

@@ -76,6 +76,15 @@ def test_exo_vec_env_per_env_reset_options_and_attributes():
     np.testing.assert_array_equal(ours.reset(), theirs.reset())  # options are used once
     assert [i["scenario"] for i in ours.reset_infos] == ["nominal"] * n
     assert ours.get_attr("dim") == [3] * n
+    assert ours.get_attr("action_space") == theirs.get_attr("action_space")
+    assert ours.get_attr("observation_space") == theirs.get_attr("observation_space")
+    assert ([s.name for s in ours.get_attr("current_scenario")]
+            == [s.name for s in theirs.get_attr("current_scenario")])
+    with pytest.raises(ValueError, match="bypass"):
+        ours.env_method("reset")
+    ours.set_options([{}])  # a list must have an entry per environment
+    with pytest.raises(ValueError, match="num_envs=4"):
+        ours.reset()
     assert ours.env_is_wrapped(gym.Wrapper) == [False] * n
     with pytest.raises(ValueError, match="one object"):
         ours.set_attr("scenario", "weak", indices=[0])
