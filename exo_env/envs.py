@@ -41,7 +41,6 @@ from .params import Scenario, Weights
 from .scenarios import get_scenario, sample_scenario
 from .task import (
     METRIC_NAMES,
-    metric_table,
     metrics_from_accumulators,
     parameter_box,
     parameter_names,
@@ -300,10 +299,6 @@ class _Episodes:
 
     def metrics(self, i) -> dict:
         return metrics_from_accumulators(self.acc[i], int(self.status[i]))
-
-    def metric_table(self, index) -> np.ndarray:
-        """The metrics of the episodes ``index`` (rows; columns as ``METRIC_NAMES``)."""
-        return metric_table(self.acc, self.status, index)
 
     def metric_columns(self, mask) -> np.ndarray:
         """The metrics as columns (METRIC_NAMES × episodes) of the episodes where ``mask``,
