@@ -616,10 +616,7 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         # as SyncVectorEnv's: only the episodes reset have infos
         infos = {"params": np.where(mask[:, None], self._ep.params, 0.0), "_params": mask.copy(),
                  "stable": mask.copy(), "_stable": mask.copy()}
-        names = self._ep.names.copy()
-        names[~mask] = None
-        infos["scenario"], infos["_scenario"] = names, mask.copy()
-        return obs, infos
+        return obs, self._add_scenario_names(infos, mask)
 
     def step(self, actions):
         ep = self._ep
@@ -650,9 +647,7 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         infos = {"params": ep.params.copy(), "_params": self._every,
                  "stable": stable, "_stable": self._every}
         if any_started:
-            names = ep.names.copy()
-            names[~started] = None
-            infos["scenario"], infos["_scenario"] = names, started.copy()
+            self._add_scenario_names(infos, started)
         if any_ended:  # the metrics of the episodes that ended, 0 elsewhere
             table = ep.metric_columns(ended)
             mask = ended.copy()
@@ -660,6 +655,13 @@ class ExoAdmittanceVectorEnv(VectorEnv):
             for key, mask_key, row in self._metric_keys:
                 infos[key] = table[row]
                 infos[mask_key] = mask
+        return infos
+
+    def _add_scenario_names(self, infos, started):
+        """infos["scenario"]: the scenario names of the episodes that ``started``."""
+        names = self._ep.names.copy()
+        names[~started] = None
+        infos["scenario"], infos["_scenario"] = names, started.copy()
         return infos
 
     def render(self):

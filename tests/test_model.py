@@ -47,15 +47,17 @@ def test_mass_matrix_positive_definite(q1, q2):
     assert np.all(np.linalg.eigvalsh(M) > 1e-3)
 
 
+def mass_matrix_rate(q, direction, h=1e-6):
+    """dM/ds of M(q + s · direction) at s = 0, by central differences (Ṁ for direction = q̇)."""
+    return (mass_matrix(q + h * direction) - mass_matrix(q - h * direction)) / (2 * h)
+
+
 @given(q=st.tuples(st.floats(-1.2, 2.0), st.floats(-0.6, 2.4)),
        v=st.tuples(st.floats(-10, 10), st.floats(-10, 10)))
 @settings(max_examples=200, deadline=None)
 def test_mdot_minus_2c_is_skew_symmetric(q, v):
-    h = 1e-6
     q, v = np.array(q), np.array(v)
-    # Ṁ along the motion: central difference of M(q + h v)
-    M_dot = (mass_matrix(q + h * v) - mass_matrix(q - h * v)) / (2 * h)
-    N = M_dot - 2 * coriolis_matrix(q, v)
+    N = mass_matrix_rate(q, v) - 2 * coriolis_matrix(q, v)
     assert np.allclose(N, -N.T, atol=1e-6)
 
 
@@ -378,13 +380,9 @@ def test_simulate_batch_status_and_shapes():
 @settings(max_examples=100, deadline=None)
 def test_coriolis_term_equals_the_lagrangian_one(q, v):
     """Euler–Lagrange for T = ½ vᵀ M(q) v: C(q, v) v = Ṁ v − ∂T/∂q (M by central differences)."""
-    h = 1e-6
     q, v = np.array(q), np.array(v)
-    M_dot = (mass_matrix(q + h * v) - mass_matrix(q - h * v)) / (2 * h)
-    dT_dq = np.array([
-        0.5 * v @ ((mass_matrix(q + h * e) - mass_matrix(q - h * e)) / (2 * h)) @ v
-        for e in np.eye(2)])
-    assert np.allclose(coriolis_matrix(q, v) @ v, M_dot @ v - dT_dq, atol=1e-6)
+    dT_dq = np.array([0.5 * v @ mass_matrix_rate(q, e) @ v for e in np.eye(2)])
+    assert np.allclose(coriolis_matrix(q, v) @ v, mass_matrix_rate(q, v) @ v - dT_dq, atol=1e-6)
 
 
 def test_cuff_jacobians_match_finite_differences():
