@@ -90,7 +90,8 @@ def _plain(value: Any) -> Any:
 
 @dataclass
 class EvaluationLog:
-    """Every evaluation of one run, in order, with the budget enforced."""
+    """Every evaluation of one run, in order, with the budget enforced; and the run's
+    incumbent (its best point so far) wherever it changed."""
 
     evaluate: Any
     budget: int
@@ -100,6 +101,8 @@ class EvaluationLog:
         self.evaluations = 0
         self.best = np.inf
         self.best_x: np.ndarray | None = None
+        self._improved_at: list[int] = []  # evaluation numbers (1-based) that set a new best
+        self._improved_x: list[np.ndarray] = []  # the points they evaluated
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, dtype=float))
@@ -111,13 +114,31 @@ class EvaluationLog:
         y = np.asarray(self.evaluate(X), dtype=float).reshape(-1)
         if y.shape[0] != X.shape[0]:
             raise ValueError(f"objective returned {y.shape[0]} values for {X.shape[0]} points")
+        ranked = np.where(np.isnan(y), np.inf, y)  # NaN ranks as the worst, as in the methods
+        # the evaluations of this batch that beat everything before them (the very first
+        # evaluation always sets the incumbent, even at inf)
+        before = np.minimum.accumulate(np.concatenate([[self.best], ranked[:-1]]))
+        better = np.flatnonzero(ranked < before)
+        if self.best_x is None and (better.size == 0 or better[0] != 0):
+            better = np.concatenate([[0], better])
+        for j in better.tolist():
+            self._improved_at.append(self.evaluations + j + 1)
+            self._improved_x.append(X[j].copy())
+        if better.size:
+            self.best, self.best_x = float(ranked[better[-1]]), self._improved_x[-1]
         self.evaluations += len(X)
         self._values.append(y)
-        ranked = np.where(np.isnan(y), np.inf, y)  # NaN ranks as the worst, as in the methods
-        i = int(np.argmin(ranked))
-        if ranked[i] < self.best or self.best_x is None:
-            self.best, self.best_x = float(ranked[i]), X[i].copy()
         return y
+
+    def incumbents(self, evaluations) -> np.ndarray:
+        """The incumbent after each of the evaluation counts ``evaluations`` (each from 1 to
+        :attr:`evaluations`): the point of :meth:`best_so_far` there, one row each."""
+        at = np.asarray(evaluations, dtype=np.int64).reshape(-1)
+        if at.size and (at.min() < 1 or at.max() > self.evaluations):
+            raise ValueError(f"evaluation counts must be in 1..{self.evaluations}, got {at}")
+        last = np.searchsorted(np.asarray(self._improved_at), at, side="right") - 1
+        points = np.asarray(self._improved_x).reshape(len(self._improved_x), -1)
+        return points[last]
 
     def best_so_far(self) -> np.ndarray:
         """Best value after each evaluation (length = evaluations; NaN treated as +inf)."""

@@ -129,14 +129,18 @@ def _drawing_style(rc: dict[str, Any] | None):
 # Jobs: the data a figure shows, as plain arrays (cheap to compute, to pickle and to compare)
 
 
+_CURVE_LABELS = {"best": "best-so-far", "best_clean": "noise-free at incumbent"}
+
+
 def convergence_job(curves: pd.DataFrame, problem: str, methods: list[str],
-                    f_opt: float, style: str | None = None) -> Job:
+                    f_opt: float, style: str | None = None, column: str = "best") -> Job:
     """Median and interquartile band of best-so-far per method on one problem (and the
-    :func:`style_rc` of ``style`` to draw it with)."""
+    :func:`style_rc` of ``style`` to draw it with). ``column`` "best_clean" draws the
+    noise-free value at the incumbent instead (noisy problems)."""
     sel = curves[curves["problem"] == problem]
     known = not math.isnan(f_opt)
     offset = f_opt if known else 0.0
-    values = sel["best"].to_numpy(dtype=float) - offset
+    values = sel[column].to_numpy(dtype=float) - offset
     positive = values[(values > 0) & np.isfinite(values)]
     use_log_y = bool(values.size) and bool((values > 0).all()) and known
     if known and values.size and not use_log_y:
@@ -155,7 +159,7 @@ def convergence_job(curves: pd.DataFrame, problem: str, methods: list[str],
         part = sel[mask]
         evals = part["evaluations"].to_numpy(dtype=np.int64)
         runs = part["run"].to_numpy(dtype=np.int64)
-        best = part["best"].to_numpy(dtype=float) - offset
+        best = part[column].to_numpy(dtype=float) - offset
         grid, row = np.unique(evals, return_inverse=True)
         _, col = np.unique(runs, return_inverse=True)
         wide = np.full((grid.size, col.max() + 1), np.nan)
@@ -168,7 +172,7 @@ def convergence_job(curves: pd.DataFrame, problem: str, methods: list[str],
     return {"kind": "convergence", "problem": problem, "methods": list(methods),
             "series": series, "yscale": ("symlog" if symlog else "log") if use_log_y
             else "linear", "floor": max(floor, 1e-300), "top": top,
-            "ylabel": "best-so-far - f_opt" if known else "best-so-far",
+            "ylabel": (_CURVE_LABELS[column] + " - f_opt") if known else _CURVE_LABELS[column],
             "rc": style_rc(style)}
 
 

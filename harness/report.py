@@ -11,9 +11,11 @@ computes the statistics; alone, they are drawn here. The files are the same eith
 Noisy problems (F3) are compared on the noise-free value at each run's best point
 (``best_clean``), not on the best noisy value, which mostly measures the luckiest noise draw
 (:mod:`harness.stats`); the report names the value compared on each such problem and shows the
-noisy values beside it. Two exceptions, both stated in the report: the convergence curves are
-the noisy best-so-far (only the final point is evaluated without noise), and the seed's Table 2
-layout sets the seed's F3 numbers beside our *noisy* ones, since that is what the seed reports.
+noisy values beside it, and its convergence curves show the noise-free value at each run's
+incumbent (``curve_clean``, see :mod:`harness.worker`; runs stored before it existed keep the
+noisy best-so-far, and the report says which). One exception, stated in the report: the seed's
+Table 2 layout sets the seed's F3 numbers beside our *noisy* ones, since that is what the seed
+reports.
 """
 
 from __future__ import annotations
@@ -21,6 +23,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from harness import paper, plots, stats
@@ -59,9 +62,11 @@ def build(folder: str | Path, map_async=None) -> Path:
     figures.mkdir(exist_ok=True)
     f_opt = {p: _first_float(runs.loc[runs["problem"] == p, "f_opt"]) for p in problems}
     good_curves = curves[_usable_rows(curves, usable)]
+    curve_of = _curve_columns(good_curves, basis)
     convergence = {p: figures / f"convergence_{plots.safe_name(p)}.png" for p in problems}
     boxes = figures / "final_values.png"
-    jobs = [plots.convergence_job(good_curves, p, methods, f_opt[p]) for p in problems]
+    jobs = [plots.convergence_job(good_curves, p, methods, f_opt[p],
+                                  column=curve_of.get(p, stats.BEST)) for p in problems]
     jobs.append(plots.boxplot_job(*_final_values(usable, basis, problems), methods))
     drawn = (map_async or in_process)(plots.render, jobs)  # drawn meanwhile, with workers
 
@@ -93,7 +98,8 @@ def build(folder: str | Path, map_async=None) -> Path:
         plots.write(path, png)
 
     text = _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried,
-                     board, reference, methods, problems, convergence, boxes, cd, table2, basis)
+                     board, reference, methods, problems, convergence, boxes, cd, table2, basis,
+                     curve_of)
     atomic_write_text(folder / "report.md", text)
     return folder / "report.md"
 
@@ -107,6 +113,17 @@ def _final_values(usable: pd.DataFrame, basis: pd.DataFrame,
     frame = usable.assign(best=usable["value"],
                           problem=usable["problem"].map(lambda p: label.get(p, p)))
     return frame, [label.get(p, p) for p in problems]
+
+
+def _curve_columns(curves: pd.DataFrame, basis: pd.DataFrame) -> dict[str, str]:
+    """Per problem, the curves.csv column its convergence figure draws: ``best_clean`` (the
+    noise-free value at the incumbent) for a noisy problem compared noise-free whose curves all
+    have it, else ``best`` (the best-so-far the methods saw)."""
+    clean = set(basis.loc[basis["value_of"] == stats.BEST_CLEAN, "problem"])
+    known = curves.groupby("problem")[stats.BEST_CLEAN].apply(
+        lambda v: bool(np.isfinite(v.to_numpy(dtype=float)).all()))
+    return {p: stats.BEST_CLEAN if p in clean and known.get(p, False) else stats.BEST
+            for p in basis["problem"]}
 
 
 def _noise_note(noisy: list[str], value_of: dict, basis: pd.DataFrame) -> str:
@@ -247,7 +264,8 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
 
 
 def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried, board,
-              reference, methods, problems, convergence, boxes, cd, table2, basis) -> str:
+              reference, methods, problems, convergence, boxes, cd, table2, basis,
+              curve_of) -> str:
     name = settings.get("name", folder.name)
     out = [f"# Study `{name}`", ""]
     if settings.get("description"):
@@ -363,9 +381,18 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
 
     out += ["## Figures", ""]
     if noisy:
+        drawn_clean = [p for p in noisy if curve_of.get(p) == stats.BEST_CLEAN]
+        drawn_noisy = [p for p in noisy if p not in drawn_clean]
         out += [f"On noisy problems ({', '.join(noisy)}) the final values are the compared ones "
-                "(noise-free where the table says so) but the convergence curves are the noisy "
-                "best-so-far, the values the methods saw.", ""]
+                "(noise-free where the table says so)."]
+        if drawn_clean:
+            out[-1] += (f" The convergence curves of {', '.join(drawn_clean)} show the objective "
+                        "without its noise at each run's incumbent (the point of its best noisy "
+                        "value so far; `best_clean` in `curves.csv`), which need not decrease.")
+        if drawn_noisy:
+            out[-1] += (f" Those of {', '.join(drawn_noisy)} are the noisy best-so-far, the "
+                        "values the methods saw.")
+        out += [""]
     out += [f"![final values]({boxes.relative_to(folder).as_posix()})", ""]
     for problem, path in convergence.items():
         out += [f"![convergence on {problem}]({path.relative_to(folder).as_posix()})", ""]
@@ -375,7 +402,9 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
             "status and error, wall time, version, commit; `noisy`, and `best_clean`: the "
             "objective without noise at the best point, equal to `best` on deterministic "
             "problems); `runs.jsonl` is the store it is built from.",
-            "- `curves.csv`: best-so-far at log-spaced evaluation checkpoints and at the budget.",
+            "- `curves.csv`: best-so-far at log-spaced evaluation checkpoints and at the budget "
+            "(`best_clean`: the objective without noise at the incumbent there, equal to `best` "
+            "on deterministic problems).",
             "- `summary.csv` (`value_of` names the value its mean ... worst describe; "
             "`noisy_mean` ... `noisy_worst` are those of the noisy best on noisy problems), "
             "`tests.csv` (section column: pairwise, wtl, friedman, rank, posthoc), "

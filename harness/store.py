@@ -34,7 +34,7 @@ RUN_COLUMNS = [
     "best_clean", "noisy", "status", "error", "wall_time_s", "pop_size", "dim", "target",
     "f_opt", "evals_to_target", "options", "config_hash", "version", "commit", "timestamp",
 ]
-CURVE_COLUMNS = ["study", "problem", "method", "run", "evaluations", "best"]
+CURVE_COLUMNS = ["study", "problem", "method", "run", "evaluations", "best", "best_clean"]
 DERIVED = ["runs.csv", "curves.csv", "summary.csv", "tests.csv", "leaderboard.csv",
            "report.md", "paper_table2.csv", "figures", "iohprofiler"]
 
@@ -182,9 +182,15 @@ def tables(records: list[dict[str, Any]]) -> tuple[pd.DataFrame, pd.DataFrame]:
         if row["noisy"] is None:  # a record from before the field existed
             row["noisy"] = _noisy_from_spec(rec.get("problem"))
         rows.append(row)
-        for evals, best in zip(rec.get("curve_evals", []), rec.get("curve_best", [])):
+        curve = rec.get("curve_best", [])
+        # noise-free at the incumbent: the best itself on a deterministic problem, unknown for a
+        # noisy one recorded before curve_clean existed
+        clean = rec.get("curve_clean") or (
+            [float("nan")] * len(curve) if row["noisy"] else curve)
+        for evals, best, best_clean in zip(rec.get("curve_evals", []), curve, clean):
             curve_rows.append({"study": rec.get("study"), "problem": problem, "method": method,
-                               "run": run, "evaluations": evals, "best": best})
+                               "run": run, "evaluations": evals, "best": best,
+                               "best_clean": best_clean})
     runs = pd.DataFrame(rows, columns=RUN_COLUMNS)
     curves = pd.DataFrame(curve_rows, columns=CURVE_COLUMNS)
     return runs, curves
@@ -212,6 +218,8 @@ def read_runs(folder: str | os.PathLike) -> tuple[pd.DataFrame, pd.DataFrame]:
         curves_path = folder / "curves.csv"
         curves = pd.read_csv(curves_path) if curves_path.exists() else pd.DataFrame(
             columns=CURVE_COLUMNS)
+        if "best_clean" not in curves:  # written before the column existed: unknown
+            curves["best_clean"] = float("nan")
         return pd.read_csv(folder / "runs.csv", keep_default_na=False,
                            na_values=["", "nan", "NaN"]), curves
     raise FileNotFoundError(f"{str(folder)!r} holds no stored runs (no {Store.LOG} or runs.csv)")

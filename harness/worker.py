@@ -23,6 +23,12 @@ What a record holds about the result:
     runs is compared on ``best`` (see :func:`harness.stats.comparison_basis`).
 ``curve_best``, ``evals_to_target``
     From the values the method was shown (noisy ones, on a noisy problem).
+``curve_clean``
+    Noisy problems only: at each checkpoint of ``curve_best``, the objective without its noise
+    at the incumbent (the point of the best value shown so far), so that convergence curves
+    can show what the runs found rather than their luckiest draws. Its last value is
+    ``best_clean``; unlike ``curve_best`` it need not decrease. Outside the budget, like
+    ``best_clean``.
 """
 
 from __future__ import annotations
@@ -95,18 +101,20 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         record["best"] = float(log.best)
         record["best_x"] = json.dumps([float(v) for v in log.best_x])
         record["best_clean"] = record["best"]
+        evals = [c for c in task["checkpoints"] if c <= log.evaluations]
+        record["curve_evals"] = evals
+        record["curve_best"] = [float(trace[c - 1]) for c in evals]
         if problem.noisy:
             try:
                 record["best_clean"] = noise_free_value(problem, log.best_x)
+                record["curve_clean"] = noise_free_values(problem, log.incumbents(evals))
             except Exception as exc:  # a broken noise_free: the run cannot be judged
                 record["best_clean"] = float("nan")
+                record["curve_clean"] = [float("nan")] * len(evals)
                 if record["status"] == "ok":  # else keep the error that stopped the run
                     record.update(status="failed",
                                   error=f"noise-free evaluation: {type(exc).__name__}: {exc}",
                                   traceback=traceback.format_exc(limit=8))
-        evals = [c for c in task["checkpoints"] if c <= log.evaluations]
-        record["curve_evals"] = evals
-        record["curve_best"] = [float(trace[c - 1]) for c in evals]
         if problem.target is not None:
             hits = np.flatnonzero(trace <= problem.target)
             if hits.size:
@@ -117,11 +125,18 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
 
 def noise_free_value(problem: problems.Problem, x: np.ndarray) -> float:
     """The objective of a noisy ``problem`` without its noise, at the one point ``x``."""
-    values = np.asarray(problem.noise_free(np.atleast_2d(np.asarray(x, dtype=float))),
-                        dtype=float).reshape(-1)
-    if values.shape != (1,):
-        raise ValueError(f"noise_free returned {values.size} values for 1 point")
-    return float(values[0])
+    return noise_free_values(problem, np.atleast_2d(np.asarray(x, dtype=float)))[0]
+
+
+def noise_free_values(problem: problems.Problem, X: np.ndarray) -> list[float]:
+    """The objective of a noisy ``problem`` without its noise, at each row of ``X``."""
+    X = np.asarray(X, dtype=float)
+    if len(X) == 0:
+        return []
+    values = np.asarray(problem.noise_free(X), dtype=float).reshape(-1)
+    if values.shape != (len(X),):
+        raise ValueError(f"noise_free returned {values.size} values for {len(X)} points")
+    return [float(v) for v in values]
 
 
 def _spec_is_noisy(task: dict[str, Any]) -> bool:

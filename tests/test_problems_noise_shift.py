@@ -236,6 +236,43 @@ def test_best_clean_is_the_noise_free_value_at_the_best_point(name):
     assert worker.execute(task)["best_clean"] == record["best_clean"]  # reproducible
 
 
+def test_the_log_knows_the_incumbent_after_every_evaluation():
+    from harness.methods import EvaluationLog
+
+    rng = np.random.default_rng(3)
+
+    def objective(X):  # noisy, with NaNs (which rank as the worst)
+        y = (X ** 2).sum(axis=1) + rng.normal(0.0, 0.5, len(X))
+        return np.where(rng.random(len(X)) < 0.2, np.nan, y)
+
+    log = EvaluationLog(objective, 400)
+    points = [rng.normal(size=(b, 3)) for b in (1, 6, 30, 2, 100, 30)]
+    values = np.concatenate([log(X) for X in points])
+    points = np.concatenate(points)
+    ranked = np.where(np.isnan(values), np.inf, values)
+    counts = np.arange(1, log.evaluations + 1)
+    expected = points[[int(np.argmin(ranked[:c])) for c in counts]]  # the first best so far
+    np.testing.assert_array_equal(log.incumbents(counts), expected)
+    np.testing.assert_array_equal(log.incumbents([log.evaluations])[0], log.best_x)
+    with pytest.raises(ValueError, match="evaluation counts must be in 1..169"):
+        log.incumbents([0])
+
+
+def test_a_noisy_runs_curve_is_also_recorded_without_the_noise():
+    task = one_task("F3", budget=600)
+    record = worker.execute(task)
+    fn = problems.build(problems.ProblemSpec(**task["problem"])).evaluate
+    curve, clean = record["curve_best"], record["curve_clean"]
+    assert len(clean) == len(curve) == len(record["curve_evals"]) > 5
+    assert clean[-1] == record["best_clean"]
+    # each value is the quartic at a point the run evaluated, whose noisy draw was its best
+    # so far: the noise-free value lies below that draw by less than the noise's width, 1
+    gap = np.array(curve) - np.array(clean)
+    assert ((gap >= 0) & (gap < 1)).all()
+    assert min(clean) >= 0 and fn.noise_free(np.zeros((1, 30)))[0] == 0
+    assert "curve_clean" not in worker.execute(one_task("F5"))  # deterministic: curve_best
+
+
 def test_a_deterministic_problems_clean_value_is_its_best():
     record = worker.execute(one_task("F5"))
     assert record["status"] == "ok" and record["noisy"] is False
@@ -395,6 +432,17 @@ def test_runs_and_summary_tables_hold_both_values(noisy_study):
     assert "| F3 (noise-free) |" in text and "`best_clean`" in text
     assert "noise-free at best x" in text and "noisy best" in text
     assert "| F1-shifted-i2 |" in text
+    assert "The convergence curves of F3 show the objective without its noise" in text
+
+    curves = pd.read_csv(noisy_study / "curves.csv")
+    f3 = curves[curves["problem"] == "F3"]
+    assert (f3["best_clean"] <= f3["best"]).all() and (f3["best_clean"] < f3["best"]).any()
+    last = f3.sort_values("evaluations").groupby(["method", "run"])["best_clean"].last()
+    final = runs[runs["problem"] == "F3"].set_index(["method", "run"])["best_clean"]
+    for key, value in last.items():  # each curve ends at its run's best_clean
+        assert value == pytest.approx(final.loc[key], rel=1e-15), key
+    others = curves[curves["problem"] != "F3"]
+    np.testing.assert_array_equal(others["best_clean"], others["best"])
 
 
 def test_the_report_from_runs_csv_alone_equals_the_one_from_the_log(noisy_study, tmp_path):
@@ -432,3 +480,27 @@ def test_old_records_without_the_new_fields_still_load_and_are_flagged(noisy_stu
     text = (copy / "report.md").read_text()
     assert "**F3 is noisy but compared on its noisy best value**: 9 of its runs" in text
     assert "F3 (noise-free)" not in text
+    assert "Those of F3 are the noisy best-so-far" in text
+
+
+def test_noisy_curves_stored_before_curve_clean_are_drawn_noisy(noisy_study, tmp_path):
+    import shutil
+
+    from harness import plots
+
+    copy = tmp_path / "old-curves"
+    shutil.copytree(noisy_study, copy)
+    records = [json.loads(line) for line in (copy / "runs.jsonl").read_text().splitlines()]
+    for record in records:
+        record.pop("curve_clean", None)
+    (copy / "runs.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    _, curves = tables(records)
+    f3 = curves["problem"] == "F3"
+    assert curves.loc[f3, "best_clean"].isna().all()
+    assert (curves.loc[~f3, "best_clean"] == curves.loc[~f3, "best"]).all()
+    report.build(copy)
+    text = (copy / "report.md").read_text()
+    assert "| F3 (noise-free) |" in text  # the final values still compare noise-free
+    assert "Those of F3 are the noisy best-so-far" in text
+    job = plots.convergence_job(curves, "F3", ["izoa"], 0.0, column="best_clean")
+    assert job["ylabel"] == "noise-free at incumbent - f_opt"
