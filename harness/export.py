@@ -35,7 +35,8 @@ its last evaluation. Failed and refused runs are left out, as in the report.
 
 Noisy problems (F3 and its variants): ``raw_y`` is the best *noisy* value the method saw, as
 IOHprofiler's own loggers record it. The noise-free value at the run's best point (``best_clean``,
-which the report's statistics compare) is not part of the format; it stays in ``runs.csv``.
+which the report's statistics compare) is not part of the format; it stays in ``runs.csv``, and
+its curve in ``curves.csv``'s ``best_clean`` column.
 """
 
 from __future__ import annotations

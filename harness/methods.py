@@ -4,9 +4,9 @@ The metaheuristics come from ``metaheuristics.ALGORITHMS`` and are driven throug
 interface; ``ppo`` (Stable-Baselines3 PPO used as a black-box optimiser) lives in
 :mod:`harness.ppo`. Every method evaluates through an :class:`EvaluationLog`, which is the
 harness's own account of the run: it counts the evaluations (and refuses one beyond the budget),
-keeps the best point, and records every value so that the best-so-far curve, the evaluations to a
-target and the final best are computed the same way for every method rather than taken from each
-optimiser's own bookkeeping.
+keeps the best point (and the incumbent wherever it changed), and records every value so that
+the best-so-far curve, the evaluations to a target and the final best are computed the same way
+for every method rather than taken from each optimiser's own bookkeeping.
 """
 
 from __future__ import annotations
@@ -106,6 +106,8 @@ class EvaluationLog:
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
         X = np.atleast_2d(np.asarray(X, dtype=float))
+        if len(X) == 0:
+            raise ValueError("asked to evaluate no points")
         if self.evaluations + len(X) > self.budget:
             raise BudgetExceeded(
                 f"asked for {len(X)} evaluations with {self.budget - self.evaluations} left "
@@ -125,7 +127,7 @@ class EvaluationLog:
             self._improved_at.append(self.evaluations + j + 1)
             self._improved_x.append(X[j].copy())
         if better.size:
-            self.best, self.best_x = float(ranked[better[-1]]), self._improved_x[-1]
+            self.best, self.best_x = float(ranked[better[-1]]), X[better[-1]].copy()
         self.evaluations += len(X)
         self._values.append(y)
         return y
@@ -133,9 +135,12 @@ class EvaluationLog:
     def incumbents(self, evaluations) -> np.ndarray:
         """The incumbent after each of the evaluation counts ``evaluations`` (each from 1 to
         :attr:`evaluations`): the point of :meth:`best_so_far` there, one row each."""
-        at = np.asarray(evaluations, dtype=np.int64).reshape(-1)
-        if at.size and (at.min() < 1 or at.max() > self.evaluations):
-            raise ValueError(f"evaluation counts must be in 1..{self.evaluations}, got {at}")
+        at = np.asarray(evaluations).reshape(-1)
+        if at.size and (at.dtype.kind not in "iu" or at.min() < 1 or at.max() > self.evaluations):
+            raise ValueError(f"evaluation counts must be integers in 1..{self.evaluations}, "
+                             f"got {at}")
+        if not self._improved_x:
+            return np.empty((0, 0))
         last = np.searchsorted(np.asarray(self._improved_at), at, side="right") - 1
         points = np.asarray(self._improved_x).reshape(len(self._improved_x), -1)
         return points[last]

@@ -1,6 +1,7 @@
 """Figures of a study, drawn headless with matplotlib's object API (no pyplot, no display).
 
-- ``convergence_<problem>.png``: best-so-far against evaluations, the median over runs with the
+- ``convergence_<problem>.png``: best-so-far against evaluations (on a noisy problem compared
+  noise-free, the noise-free value at the incumbent), the median over runs with the
   interquartile band, per method; log-log where it suits (the distance to the optimum when the
   optimum is known, the raw value otherwise).
 - ``final_values.png``: box plots of the final best values per problem and method.

@@ -36,9 +36,10 @@ unknown) unless a ``target`` option gives one.
 
 Noise: a noisy problem (F3, its shifted variants, a ``python`` objective with ``noise_free``)
 carries ``Problem.noise_free``, the objective without the noise. The methods only ever see the
-noisy values; the worker evaluates ``noise_free`` once, at the best point of the run, and stores
-it as ``best_clean`` (see :mod:`harness.worker`), which the statistics compare instead of the
-luckiest noisy draw.
+noisy values; the worker evaluates ``noise_free`` at the best point of the run and stores it as
+``best_clean`` (see :mod:`harness.worker`), which the statistics compare instead of the luckiest
+noisy draw; and once more, in one call, at the incumbents of the curve's checkpoints
+(``curve_clean``, for the convergence figures).
 """
 
 from __future__ import annotations

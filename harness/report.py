@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-import numpy as np
 import pandas as pd
 
 from harness import paper, plots, stats
@@ -121,7 +120,7 @@ def _curve_columns(curves: pd.DataFrame, basis: pd.DataFrame) -> dict[str, str]:
     have it, else ``best`` (the best-so-far the methods saw)."""
     clean = set(basis.loc[basis["value_of"] == stats.BEST_CLEAN, "problem"])
     known = curves.groupby("problem")[stats.BEST_CLEAN].apply(
-        lambda v: bool(np.isfinite(v.to_numpy(dtype=float)).all()))
+        lambda v: bool(v.notna().all()))  # (NaN: unknown; inf is a value)
     return {p: stats.BEST_CLEAN if p in clean and known.get(p, False) else stats.BEST
             for p in basis["problem"]}
 
@@ -391,7 +390,9 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
                         "value so far; `best_clean` in `curves.csv`), which need not decrease.")
         if drawn_noisy:
             out[-1] += (f" Those of {', '.join(drawn_noisy)} are the noisy best-so-far, the "
-                        "values the methods saw.")
+                        "values the methods saw: some of their runs were stored without "
+                        "noise-free curves (before they were recorded, or with a failing "
+                        "`noise_free`; `run --fresh` records them).")
         out += [""]
     out += [f"![final values]({boxes.relative_to(folder).as_posix()})", ""]
     for problem, path in convergence.items():

@@ -215,11 +215,15 @@ def read_runs(folder: str | os.PathLike) -> tuple[pd.DataFrame, pd.DataFrame]:
         return tables(list(store.load().values()))
     folder = Path(folder)
     if (folder / "runs.csv").exists():
+        runs = pd.read_csv(folder / "runs.csv", keep_default_na=False,
+                           na_values=["", "nan", "NaN"])
         curves_path = folder / "curves.csv"
         curves = pd.read_csv(curves_path) if curves_path.exists() else pd.DataFrame(
             columns=CURVE_COLUMNS)
-        if "best_clean" not in curves:  # written before the column existed: unknown
-            curves["best_clean"] = float("nan")
-        return pd.read_csv(folder / "runs.csv", keep_default_na=False,
-                           na_values=["", "nan", "NaN"]), curves
+        if "best_clean" not in curves:  # written before the column existed: as tables() does,
+            # the best itself on a deterministic problem, unknown on a noisy one
+            noisy = (runs.loc[runs["noisy"].astype(str).str.lower() == "true", "problem"]
+                     if "noisy" in runs else [])
+            curves["best_clean"] = curves["best"].where(~curves["problem"].isin(noisy))
+        return runs, curves
     raise FileNotFoundError(f"{str(folder)!r} holds no stored runs (no {Store.LOG} or runs.csv)")

@@ -26,9 +26,9 @@ What a record holds about the result:
 ``curve_clean``
     Noisy problems only: at each checkpoint of ``curve_best``, the objective without its noise
     at the incumbent (the point of the best value shown so far), so that convergence curves
-    can show what the runs found rather than their luckiest draws. Its last value is
-    ``best_clean``; unlike ``curve_best`` it need not decrease. Outside the budget, like
-    ``best_clean``.
+    can show what the runs found rather than their luckiest draws. At the last evaluation it is
+    ``best_clean``; unlike ``curve_best`` it need not decrease; NaN where ``noise_free`` failed.
+    Outside the budget, like ``best_clean``.
 """
 
 from __future__ import annotations
@@ -107,20 +107,32 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         if problem.noisy:
             try:
                 record["best_clean"] = noise_free_value(problem, log.best_x)
-                record["curve_clean"] = noise_free_values(problem, log.incumbents(evals))
             except Exception as exc:  # a broken noise_free: the run cannot be judged
                 record["best_clean"] = float("nan")
-                record["curve_clean"] = [float("nan")] * len(evals)
                 if record["status"] == "ok":  # else keep the error that stopped the run
                     record.update(status="failed",
                                   error=f"noise-free evaluation: {type(exc).__name__}: {exc}",
                                   traceback=traceback.format_exc(limit=8))
+            record["curve_clean"] = _clean_curve(problem, log, evals, record["best_clean"])
         if problem.target is not None:
             hits = np.flatnonzero(trace <= problem.target)
             if hits.size:
                 record["evals_to_target"] = int(hits[0]) + 1
     record["timestamp"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
     return record
+
+
+def _clean_curve(problem, log, evals, best_clean) -> list[float]:
+    """``curve_clean``: the noise-free values at the incumbents of the checkpoints ``evals``,
+    the last evaluation's being ``best_clean`` itself (the same point; computed alone it could
+    differ in the last bit). NaN where ``noise_free`` fails: only a figure is at stake."""
+    try:
+        curve = noise_free_values(problem, log.incumbents(evals))
+    except Exception:
+        curve = [float("nan")] * len(evals)
+    if evals and evals[-1] == log.evaluations:
+        curve[-1] = best_clean
+    return curve
 
 
 def noise_free_value(problem: problems.Problem, x: np.ndarray) -> float:

@@ -254,8 +254,16 @@ def test_the_log_knows_the_incumbent_after_every_evaluation():
     expected = points[[int(np.argmin(ranked[:c])) for c in counts]]  # the first best so far
     np.testing.assert_array_equal(log.incumbents(counts), expected)
     np.testing.assert_array_equal(log.incumbents([log.evaluations])[0], log.best_x)
-    with pytest.raises(ValueError, match="evaluation counts must be in 1..169"):
+    with pytest.raises(ValueError, match="evaluation counts must be integers in 1..169"):
         log.incumbents([0])
+    with pytest.raises(ValueError, match="evaluation counts must be integers"):
+        log.incumbents([1.5])
+    kept = log.incumbents([log.evaluations]).copy()
+    log.best_x[:] = 99.0  # the incumbents are the log's own copies
+    np.testing.assert_array_equal(log.incumbents([log.evaluations]), kept)
+    with pytest.raises(ValueError, match="asked to evaluate no points"):
+        log(np.empty((0, 3)))
+    assert EvaluationLog(objective, 5).incumbents([]).shape == (0, 0)
 
 
 def test_a_noisy_runs_curve_is_also_recorded_without_the_noise():
@@ -298,6 +306,15 @@ def noisy_module(tmp_path, monkeypatch):
 
         def broken(X):
             raise RuntimeError("no clean model here")
+
+        def one_at_a_time(X):  # breaks the (n, d) contract beyond one point
+            if len(X) != 1:
+                raise RuntimeError("one point at a time")
+            return clean(X)
+
+        def inf_far(X):  # a penalised noise-free value far from the origin
+            values = clean(X)
+            return np.where(values > 0.5, np.inf, values)
     """))
     monkeypatch.syspath_prepend(str(tmp_path))
     return "noisy_objective"
@@ -322,6 +339,29 @@ def test_a_python_objective_can_name_its_noise_free_counterpart(noisy_module):
                                      **{**table, "noise_free": f"{noisy_module}:broken"}))
     assert broken["status"] == "failed" and "noise-free evaluation" in broken["error"]
     assert "no clean model here" in broken["error"] and math.isnan(broken["best_clean"])
+
+    # only the curve fails: the run stands, its curve is unknown but for its last point
+    single = worker.execute(one_task("mine", method="random",
+                                     **{**table, "noise_free": f"{noisy_module}:one_at_a_time"}))
+    assert single["status"] == "ok"
+    assert single["best_clean"] == float((np.array(json.loads(single["best_x"])) ** 2).sum())
+    assert single["curve_clean"][-1] == single["best_clean"]
+    assert all(math.isnan(v) for v in single["curve_clean"][:-1])
+
+
+def test_an_infinite_noise_free_value_is_drawn_not_mistaken_for_unknown(noisy_module, tmp_path):
+    from harness import runner
+
+    table = {"kind": "python", "function": f"{noisy_module}:noisy",
+             "noise_free": f"{noisy_module}:inf_far", "bounds": [[-1.0, 1.0]] * 3}
+    data = {"seed": 1, "runs": 2, "budget": 120, "methods": ["random"], "problems": ["mine"],
+            "problem": {"mine": table}}
+    runner.run_study(study.from_dict(data, name="inf"), tmp_path / "out", executor="serial",
+                     progress=False)
+    curves = pd.read_csv(tmp_path / "out" / "curves.csv")
+    assert np.isinf(curves["best_clean"]).any() and curves["best_clean"].notna().all()
+    text = (tmp_path / "out" / "report.md").read_text()
+    assert "The convergence curves of mine show the objective without its noise" in text
 
 
 # --------------------------------------------------------------------------------------------
@@ -481,6 +521,22 @@ def test_old_records_without_the_new_fields_still_load_and_are_flagged(noisy_stu
     assert "**F3 is noisy but compared on its noisy best value**: 9 of its runs" in text
     assert "F3 (noise-free)" not in text
     assert "Those of F3 are the noisy best-so-far" in text
+
+
+def test_an_old_csv_only_folder_reads_its_curves_as_the_log_would(noisy_study, tmp_path):
+    import shutil
+
+    from harness.store import read_runs
+
+    copy = tmp_path / "csv-only"
+    shutil.copytree(noisy_study, copy)
+    (copy / "runs.jsonl").unlink()
+    curves = pd.read_csv(copy / "curves.csv").drop(columns=["best_clean"])
+    curves.to_csv(copy / "curves.csv", index=False)
+    _, read = read_runs(copy)
+    f3 = read["problem"] == "F3"
+    assert read.loc[f3, "best_clean"].isna().all()
+    np.testing.assert_array_equal(read.loc[~f3, "best_clean"], read.loc[~f3, "best"])
 
 
 def test_noisy_curves_stored_before_curve_clean_are_drawn_noisy(noisy_study, tmp_path):
