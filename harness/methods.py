@@ -139,11 +139,12 @@ class EvaluationLog:
         if at.size and (at.dtype.kind not in "iu" or at.min() < 1 or at.max() > self.evaluations):
             raise ValueError(f"evaluation counts must be integers in 1..{self.evaluations}, "
                              f"got {at}")
-        if not self._improved_x:
+        if not self._improved_x:  # nothing evaluated: no point, of no known dimension
             return np.empty((0, 0))
-        last = np.searchsorted(np.asarray(self._improved_at), at, side="right") - 1
-        points = np.asarray(self._improved_x).reshape(len(self._improved_x), -1)
-        return points[last]
+        points = np.asarray(self._improved_x)
+        if at.size == 0:
+            return points[:0]
+        return points[np.searchsorted(self._improved_at, at, side="right") - 1]
 
     def best_so_far(self) -> np.ndarray:
         """Best value after each evaluation (length = evaluations; NaN treated as +inf)."""

@@ -57,7 +57,7 @@ def comparison_basis(usable: pd.DataFrame) -> pd.DataFrame:
     Works on any frame with ``problem`` and ``best``; missing ``noisy`` / ``best_clean`` columns
     (hand-made frames, old runs.csv files) mean deterministic problems.
     """
-    noisy = _flags(usable["noisy"]) if "noisy" in usable else np.zeros(len(usable), bool)
+    noisy = flag_column(usable["noisy"]) if "noisy" in usable else np.zeros(len(usable), bool)
     clean = _floats(usable, BEST_CLEAN)
     frame = pd.DataFrame({"problem": usable["problem"].to_numpy(), "noisy": noisy,
                           "missing": noisy & np.isnan(clean)})
@@ -81,7 +81,7 @@ def compared_values(usable: pd.DataFrame) -> pd.DataFrame:
     return usable.assign(value=value, value_of=value_of)
 
 
-def _flags(series: pd.Series) -> np.ndarray:
+def flag_column(series: pd.Series) -> np.ndarray:
     """Booleans from a column that may hold bools, "True"/"False" strings or blanks (False)."""
     if series.dtype == bool:
         return series.to_numpy()

@@ -222,8 +222,9 @@ def read_runs(folder: str | os.PathLike) -> tuple[pd.DataFrame, pd.DataFrame]:
             columns=CURVE_COLUMNS)
         if "best_clean" not in curves:  # written before the column existed: as tables() does,
             # the best itself on a deterministic problem, unknown on a noisy one
-            noisy = (runs.loc[runs["noisy"].astype(str).str.lower() == "true", "problem"]
-                     if "noisy" in runs else [])
+            from harness.stats import flag_column
+
+            noisy = runs.loc[flag_column(runs["noisy"]), "problem"] if "noisy" in runs else []
             curves["best_clean"] = curves["best"].where(~curves["problem"].isin(noisy))
         return runs, curves
     raise FileNotFoundError(f"{str(folder)!r} holds no stored runs (no {Store.LOG} or runs.csv)")

@@ -263,6 +263,7 @@ def test_the_log_knows_the_incumbent_after_every_evaluation():
     np.testing.assert_array_equal(log.incumbents([log.evaluations]), kept)
     with pytest.raises(ValueError, match="asked to evaluate no points"):
         log(np.empty((0, 3)))
+    assert log.incumbents([]).shape == (0, 3)
     assert EvaluationLog(objective, 5).incumbents([]).shape == (0, 0)
 
 
@@ -480,7 +481,7 @@ def test_runs_and_summary_tables_hold_both_values(noisy_study):
     last = f3.sort_values("evaluations").groupby(["method", "run"])["best_clean"].last()
     final = runs[runs["problem"] == "F3"].set_index(["method", "run"])["best_clean"]
     for key, value in last.items():  # each curve ends at its run's best_clean
-        assert value == pytest.approx(final.loc[key], rel=1e-15), key
+        assert value == final.loc[key], key
     others = curves[curves["problem"] != "F3"]
     np.testing.assert_array_equal(others["best_clean"], others["best"])
 
