@@ -139,9 +139,10 @@ def summary(usable: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
 
 
 def _five(values) -> dict[str, float]:
-    """mean, std (ddof = 1), best (min), median and worst (max); NaN where undefined."""
+    """mean, std (ddof = 1), best (min), median and worst (max); NaN where undefined (the std
+    of fewer than two values, or of values one of which is infinite)."""
     values = np.asarray(values, dtype=float)
-    return {"mean": _stat(np.mean, values), "std": _stat(lambda b: np.std(b, ddof=1), values, 2),
+    return {"mean": _stat(np.mean, values), "std": _stat(_std, values, 2),
             "best": _stat(np.min, values), "median": _stat(np.median, values),
             "worst": _stat(np.max, values)}
 
@@ -357,6 +358,14 @@ def leaderboard(usable: pd.DataFrame, wtl: pd.DataFrame, fried: dict, methods: l
         row.update(settings)
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _std(values: np.ndarray) -> float:
+    """The sample std (ddof = 1); NaN, without numpy's "invalid value" warning, if a value is
+    infinite (inf − inf is undefined)."""
+    if np.isinf(values).any():
+        return math.nan
+    return float(np.std(values, ddof=1))
 
 
 def _stat(fn, values: np.ndarray, minimum: int = 1) -> float:

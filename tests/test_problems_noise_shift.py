@@ -13,6 +13,7 @@ import math
 import subprocess
 import sys
 import textwrap
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -561,3 +562,17 @@ def test_noisy_curves_stored_before_curve_clean_are_drawn_noisy(noisy_study, tmp
     assert "Those of F3 are the noisy best-so-far" in text
     job = plots.convergence_job(curves, "F3", ["izoa"], 0.0, column="best_clean")
     assert job["ylabel"] == "noise-free at incumbent - f_opt"
+
+
+def test_infinite_compared_values_give_a_nan_std_and_no_warning():
+    runs = frame({("N", "ref"): [(0.1, 1.0 + i) for i in range(5)],
+                  ("N", "m"): [(0.2, math.inf)] + [(0.2, 0.5 + i) for i in range(4)]})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # numpy's "invalid value encountered in subtract"
+        summary = stats.summary(runs, runs).set_index(["problem", "method"])
+        pairs = stats.pairwise(runs, "ref").set_index("problem")
+    row = summary.loc[("N", "m")]
+    assert row["mean"] == math.inf and row["worst"] == math.inf and math.isnan(row["std"])
+    assert row["best"] == 0.5 and row["median"] == 2.5
+    assert summary.loc[("N", "ref"), "std"] == pytest.approx(np.std([1, 2, 3, 4, 5], ddof=1))
+    assert pairs.loc["N", "n"] == 5 and 0.0 <= pairs.loc["N", "p_value"] <= 1.0
