@@ -145,8 +145,12 @@ def _finished(record: dict[str, Any] | None, task: dict[str, Any]) -> bool:
 
 
 def _note_best(best: dict[str, float], record: dict[str, Any]) -> None:
+    """The progress bar's best value of the record's problem: the value the study compares, so
+    noise-free on a noisy problem (its noisy best is mostly the luckiest noise draw)."""
     name = key_of(record)[0]
-    value = record.get("best")
+    value, clean = record.get("best"), record.get("best_clean")
+    if record.get("noisy") and isinstance(clean, (int, float)) and not math.isnan(clean):
+        name, value = f"{name} (noise-free)", clean
     if isinstance(value, (int, float)) and not math.isnan(value):
         best[name] = min(best.get(name, math.inf), value)
 

@@ -576,3 +576,18 @@ def test_infinite_compared_values_give_a_nan_std_and_no_warning():
     assert row["best"] == 0.5 and row["median"] == 2.5
     assert summary.loc[("N", "ref"), "std"] == pytest.approx(np.std([1, 2, 3, 4, 5], ddof=1))
     assert pairs.loc["N", "n"] == 5 and 0.0 <= pairs.loc["N", "p_value"] <= 1.0
+
+
+def test_the_progress_bar_shows_the_compared_value_noise_free_on_noisy_problems():
+    from harness import runner
+
+    best: dict[str, float] = {}
+    for rec in ({"problem": "F3", "method": "m", "run": 0, "best": 0.01, "best_clean": 2e-6,
+                 "noisy": True},
+                {"problem": "F3", "method": "m", "run": 1, "best": 0.002, "best_clean": 5e-3,
+                 "noisy": True},
+                {"problem": "F1", "method": "m", "run": 0, "best": 3.0, "best_clean": 3.0,
+                 "noisy": False}):
+        runner._note_best(best, rec)
+    assert best == {"F3 (noise-free)": 2e-6, "F1": 3.0}  # not the luckier noisy 0.002
+    assert runner._postfix(best, 0) == "best: F3 (noise-free) 2e-06 F1 3"
