@@ -79,7 +79,8 @@ def build_parser() -> argparse.ArgumentParser:
                           "(implies --executor dask)")
     run.add_argument("--out", metavar="DIR", help="results folder (default: results/<study>)")
     run.add_argument("--fresh", action="store_true",
-                     help="discard the runs stored in the results folder and start over")
+                     help="discard the stored runs of this selection (its problems, methods and "
+                          "runs) and run them again; other runs in the folder stay")
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
 
     report = sub.add_parser("report", help="rebuild tables, figures and report.md from a folder")
@@ -145,6 +146,9 @@ def _run(args: argparse.Namespace) -> int:
     print(f"{study.name}: {outcome.planned} runs ({outcome.skipped} already stored, "
           f"{outcome.executed} run now, {outcome.failed} failed) in {outcome.wall_time_s:.1f} s; "
           f"report: {outcome.folder / 'report.md'}")
+    if outcome.outside:
+        print(f"({outcome.outside} other runs stored in {outcome.folder} are outside this "
+              "selection: kept in runs.jsonl, left out of the tables and the report)")
     return 1 if outcome.failed else 0
 
 

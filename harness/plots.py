@@ -50,12 +50,13 @@ import io
 import math
 import os
 import re
-import tempfile
 import warnings
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from harness.files import atomic_write_bytes
 
 if TYPE_CHECKING:  # a worker that only draws never imports pandas
     import pandas as pd
@@ -414,14 +415,5 @@ def _boxes(ax, data: list[np.ndarray]) -> None:
 
 def write(path: Path, png: bytes) -> Path:
     """Write a rendered figure atomically: a reader sees the old PNG or the new one, never half."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(png)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_bytes(path, png)
     return path

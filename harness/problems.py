@@ -262,11 +262,28 @@ def check(spec: ProblemSpec) -> ProblemSpec:
         for key in required:
             if not isinstance(opts.get(key), str) or ":" not in opts[key]:
                 raise ProblemError(f"{where}: field {key!r} must be 'package.module:name'")
+            _check_importable(where, key, opts[key])
+        if not isinstance(opts.get("vectorized", True), bool):
+            raise ProblemError(f"{where}: field 'vectorized' must be true or false, "
+                               f"got {opts['vectorized']!r}")
         bounds = np.asarray(opts.get("bounds", []), dtype=float)
         if bounds.ndim != 2 or bounds.shape[1] != 2 or not np.all(bounds[:, 0] < bounds[:, 1]):
             raise ProblemError(
                 f"{where}: field 'bounds' must be [[low, high], ...] with low < high")
     return spec
+
+
+def _check_importable(where: str, key: str, path: str) -> None:
+    """Fail when the study is checked, not in every run, if ``path`` names no function here."""
+    module_name, _, attr = path.partition(":")
+    try:
+        fn = getattr(importlib.import_module(module_name), attr)
+    except (ImportError, AttributeError) as exc:
+        raise ProblemError(f"{where}: field {key!r} is {path!r}, which cannot be imported "
+                           f"({type(exc).__name__}: {exc}); the module must be importable "
+                           "from where the study runs") from None
+    if not callable(fn):
+        raise ProblemError(f"{where}: field {key!r} is {path!r}, which is not a function")
 
 
 def is_noisy(spec: ProblemSpec) -> bool:
@@ -395,7 +412,16 @@ def _import_objective(path: str, vectorized: bool):
     module_name, _, attr = path.partition(":")
     fn = getattr(importlib.import_module(module_name), attr)
     if vectorized:
-        return fn
+        def evaluate_batch(X: np.ndarray) -> np.ndarray:
+            y = np.asarray(fn(X), dtype=float).reshape(-1)
+            if y.shape[0] != len(X):  # most likely a function of one point
+                raise ValueError(
+                    f"{path} returned {y.shape[0]} values for {len(X)} points: a vectorized "
+                    "objective takes an (n, d) array and returns n values; if it takes one "
+                    "point at a time, set vectorized = false in the problem's table")
+            return y
+
+        return evaluate_batch
 
     def evaluate(X: np.ndarray) -> np.ndarray:
         return np.array([fn(x) for x in np.atleast_2d(X)], dtype=float)

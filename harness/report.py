@@ -26,7 +26,7 @@ from pathlib import Path
 import pandas as pd
 
 from harness import paper, plots, stats
-from harness.store import Store, atomic_write_csv, atomic_write_text, read_runs
+from harness.store import Store, atomic_write_csv, atomic_write_text, outside_selection, read_runs
 
 
 class ReportError(RuntimeError):
@@ -98,7 +98,7 @@ def build(folder: str | Path, map_async=None) -> Path:
 
     text = _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried,
                      board, reference, methods, problems, convergence, boxes, cd, table2, basis,
-                     curve_of)
+                     curve_of, outside=outside_selection(folder))
     atomic_write_text(folder / "report.md", text)
     return folder / "report.md"
 
@@ -264,7 +264,7 @@ def markdown_table(header: list[str], rows: list[list]) -> str:
 
 def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried, board,
               reference, methods, problems, convergence, boxes, cd, table2, basis,
-              curve_of) -> str:
+              curve_of, outside=0) -> str:
     name = settings.get("name", folder.name)
     out = [f"# Study `{name}`", ""]
     if settings.get("description"):
@@ -289,6 +289,10 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
         f"{len(refused)} refused (they used a number of evaluations other than the budget).",
         "",
     ]
+    if outside:
+        out += [f"The folder also stores {outside} runs outside this selection (from an earlier, "
+                "wider `run` into it): `runs.jsonl` keeps them, to be reused if asked for again; "
+                "they are in no table or figure here.", ""]
     if len(failed):
         rows = [[r.problem, r.method, str(int(r.run)), str(r.error)[:160]]
                 for r in failed.head(20).itertuples()]

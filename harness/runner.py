@@ -5,10 +5,12 @@ The order of operations is what keeps a study honest:
 1. every run is planned with its configuration and seed (:meth:`harness.study.Study.tasks`);
 2. the folder's stored runs are compared with the plan *before anything is written*: a stored run
    with the same (problem, method, run) but another configuration, or a stored problem with
-   another budget or definition, is a :class:`ConfigChanged` error (``--fresh`` starts over);
+   another budget or definition, is a :class:`ConfigChanged` error (``--fresh`` starts the
+   planned runs over); failed runs are not compared: they are run again anyway;
 3. stored runs whose configuration matches are skipped (failed ones are tried again);
 4. the rest go to the executor; each record is appended to the store as it arrives;
-5. the tables, figures and report are rebuilt from the store (:func:`harness.report.build`),
+5. the tables, figures and report are rebuilt from the store's runs of this plan (runs of other
+   selections stay stored: :func:`harness.store.selected`; :func:`harness.report.build`),
    the figures drawn by the executor's workers (when it has any) while this process computes
    the statistics; what is drawn, and so every file written, does not depend on the executor.
 """
@@ -40,6 +42,7 @@ class Outcome:
     failed: int
     wall_time_s: float
     folder: Path
+    outside: int = 0  # stored runs outside this selection: kept in the log, not in the tables
 
 
 _COMPARED = ("problem", "method", "options", "resolved_options", "budget", "pop_size",
@@ -58,7 +61,8 @@ def check_compatible(tasks: list[dict[str, Any]], stored: dict) -> None:
     """Raise ConfigChanged if the plan contradicts what the folder already holds."""
     problems: list[str] = []
     by_problem: dict[str, dict[str, Any]] = {}
-    for record in stored.values():
+    stored = {key: rec for key, rec in stored.items() if rec.get("status") == "ok"}
+    for record in stored.values():  # (a failed run is run again: it constrains nothing)
         by_problem.setdefault(key_of(record)[0], record)
     for task in tasks:
         name = task["problem"]["name"]
@@ -81,7 +85,8 @@ def check_compatible(tasks: list[dict[str, Any]], stored: dict) -> None:
         more = f"\n  ... and {len(unique) - 10} more" if len(unique) > 10 else ""
         raise ConfigChanged(
             f"the results folder holds runs made with a different configuration:\n  {shown}{more}\n"
-            "Nothing was run. Use --fresh to discard the stored runs, or --out for another folder."
+            "Nothing was run. Use --fresh to run these again, discarding their stored results, "
+            "or --out for another folder."
         )
 
 
@@ -94,20 +99,25 @@ def run_study(study: Study, out: str | Path, *, executor: str = "process",
     version, commit = provenance.version(), provenance.git_commit()
     for task in tasks:
         task["version"], task["commit"] = version, commit
-    stored = {} if fresh else store.load()
-    check_compatible(tasks, stored)
+    planned = set(map(key_of, tasks))
+    stored = store.load()
+    if fresh:  # these runs start over; the folder's others stay stored
+        stored = {key: rec for key, rec in stored.items() if key not in planned}
+    else:
+        check_compatible(tasks, stored)
     pending = [t for t in tasks if not _finished(stored.get(key_of(t)), t)]
     runner = executors.make(executor, workers=workers, scheduler=scheduler)
 
     if fresh:
-        store.clear()
+        store.discard(planned)
     store.folder.mkdir(parents=True, exist_ok=True)
     store.write_settings({**study.settings(), "executor": runner.description})
     records = dict(stored)  # what the log holds (nothing has been appended since it was read)
+    outside = sum(key not in planned for key in records)
     failed = 0
     bar = _progress_bar(len(tasks), len(tasks) - len(pending), study.name, progress)
     best: dict[str, float] = {}
-    for rec in records.values():
+    for rec in _planned(records, planned):
         if rec.get("status") == "ok":
             _note_best(best, rec)
     last_tables = time.monotonic()
@@ -126,17 +136,22 @@ def run_study(study: Study, out: str | Path, *, executor: str = "process",
                         bar.update(1)
                         bar.set_postfix_str(_postfix(best, failed), refresh=False)
                         if time.monotonic() - last_tables > TABLE_REFRESH_S:
-                            store.write_tables(records.values())
+                            store.write_tables(_planned(records, planned))
                             last_tables = time.monotonic()
         finally:
             bar.close()
-            store.write_tables(records.values())
+            store.write_tables(_planned(records, planned))
         if build_report:
             from harness import report
 
             report.build(store.folder, map_async=runner.map_async)
     return Outcome(len(tasks), len(tasks) - len(pending), len(pending), failed,
-                   time.perf_counter() - started, store.folder)
+                   time.perf_counter() - started, store.folder, outside)
+
+
+def _planned(records: dict, planned: set) -> list[dict[str, Any]]:
+    """The records of this run's selection: the tables are about it (see harness.store)."""
+    return [rec for key, rec in records.items() if key in planned]
 
 
 def _finished(record: dict[str, Any] | None, task: dict[str, Any]) -> bool:

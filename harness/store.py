@@ -9,7 +9,10 @@ tables never hold a duplicate.
 
 Everything else is derived from ``runs.jsonl`` and written atomically (temporary file, then
 ``os.replace``): ``runs.csv`` and ``curves.csv`` here, the statistics and figures by
-:mod:`harness.report`. ``study.json`` holds the settings of the last ``run`` into the folder.
+:mod:`harness.report`. ``study.json`` holds the settings of the last ``run`` into the folder, and
+the derived files cover that selection only (:func:`selected`): runs of an earlier, wider ``run``
+into the same folder stay in the log, to be reused, but are not reported under another study's
+header.
 
 Records written by older versions lack ``best_clean`` and ``noisy`` (see :mod:`harness.worker`)
 and still load: ``best_clean`` stays empty, and ``noisy`` is inferred from the run's problem spec
@@ -22,12 +25,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
 import pandas as pd
+
+from harness.files import atomic_write_text
 
 RUN_COLUMNS = [
     "study", "problem", "method", "run", "seed", "budget", "evaluations", "best", "best_x",
@@ -44,32 +48,6 @@ Key = tuple[str, str, int]
 def key_of(record: dict[str, Any]) -> Key:
     name = record["problem"]["name"] if isinstance(record["problem"], dict) else record["problem"]
     return (name, record["method"], int(record["run"]))
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-_UMASK = _umask()
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that readers see the old file or the new one, never half."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp makes it private; give it a normal file's mode
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def atomic_write_csv(path: Path, frame: pd.DataFrame) -> None:
@@ -126,13 +104,24 @@ class Store:
         return _Appender(self.log_path)
 
     def clear(self) -> None:
-        """``--fresh``: remove the stored runs and everything derived from them."""
+        """Remove the stored runs and everything derived from them."""
         for name in [self.LOG, "study.json", *DERIVED]:
             path = self.folder / name
             if path.is_dir():
                 shutil.rmtree(path)
             elif path.exists():
                 path.unlink()
+
+    def discard(self, keys: Iterable[Key]) -> int:
+        """``--fresh``: forget the stored runs with these keys, and everything derived (it is
+        rebuilt); the folder's other runs stay in the log. Returns how many runs stay."""
+        drop = set(keys)
+        kept = [rec for key, rec in self.load().items() if key not in drop]
+        self.clear()
+        if kept:
+            atomic_write_text(self.log_path, "".join(
+                json.dumps(rec, sort_keys=True) + "\n" for rec in kept))
+        return len(kept)
 
     # -- derived files ---------------------------------------------------------------------
 
@@ -208,11 +197,38 @@ def _noisy_from_spec(spec: Any) -> bool:
         return False
 
 
+def selected(records: Iterable[dict[str, Any]], settings: dict[str, Any]
+             ) -> tuple[list[dict[str, Any]], int]:
+    """The records of a study's selection (its methods, problems and runs 0..runs−1, from its
+    settings: ``study.json``) and how many others there are. A folder can hold more: runs of an
+    earlier, wider ``run`` into it stay stored (and are reused if asked for again), but the
+    tables and the report are about the study as last run. No settings: every record."""
+    records = list(records)
+    if not all(k in settings for k in ("methods", "problems", "runs")):
+        return records, 0
+    methods = set(settings["methods"])
+    names = {p["name"] if isinstance(p, dict) else p for p in settings["problems"]}
+    runs = int(settings["runs"])
+
+    def wanted(key: Key) -> bool:
+        return key[0] in names and key[1] in methods and key[2] < runs
+
+    inside = [r for r in records if wanted(key_of(r))]
+    return inside, len(records) - len(inside)
+
+
+def outside_selection(folder: str | os.PathLike) -> int:
+    """How many of a folder's stored runs :func:`read_runs` leaves out (:func:`selected`)."""
+    store = Store(folder)
+    return selected(store.load().values(), store.read_settings())[1]
+
+
 def read_runs(folder: str | os.PathLike) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """The runs and curves of a study folder, from its log (or its CSVs if the log is gone)."""
+    """The runs and curves of a study folder's selection (:func:`selected`), from its log (or
+    its CSVs if the log is gone: they hold the selection)."""
     store = Store(folder)
     if store.exists():
-        return tables(list(store.load().values()))
+        return tables(selected(store.load().values(), store.read_settings())[0])
     folder = Path(folder)
     if (folder / "runs.csv").exists():
         runs = pd.read_csv(folder / "runs.csv", keep_default_na=False,

@@ -313,3 +313,20 @@ def test_the_critical_difference_diagram_does_not_depend_on_the_hash_seed(tmp_pa
                              text=True, check=True)
         digests.add(out.stdout.strip())
     assert len(digests) == 1
+
+
+def test_figures_and_tables_get_an_ordinary_files_mode(tmp_path):
+    from harness import files
+    from harness.store import atomic_write_text
+
+    figure = plots.write(tmp_path / "figures" / "f.png", b"\x89PNG not really")
+    table = tmp_path / "t.csv"
+    atomic_write_text(table, "a\n1\n")
+    # mkstemp's files are private (0600); results are shared as any new file would be
+    mask = os.umask(0)
+    os.umask(mask)
+    assert files._UMASK == mask
+    for path in (figure, table):
+        assert path.stat().st_mode & 0o777 == 0o666 & ~mask, path
+    assert figure.read_bytes() == b"\x89PNG not really" and table.read_text() == "a\n1\n"
+    assert not [p for p in tmp_path.rglob(".*.tmp")]

@@ -115,6 +115,14 @@ def test_a_runs_result_does_not_depend_on_the_other_runs_of_the_study(tmp_path):
 # Study files and flags
 
 
+PYTHON_PROBLEM = """
+[problem.mine]
+kind = "python"
+function = "{fn}"
+bounds = [[-1.0, 1.0], [-1.0, 1.0]]
+"""
+
+
 @pytest.mark.parametrize("body, flags, words", [
     (SMALL.replace('"pso"', '"psoo"'), [], ["methods", "psoo", "izoa", "random", "ppo"]),
     (SMALL.replace('"F8"', '"F9"'), [], ["problems", "F9", "F1", "exo"]),
@@ -123,6 +131,14 @@ def test_a_runs_result_does_not_depend_on_the_other_runs_of_the_study(tmp_path):
     (SMALL + "budjet = 3\n", [], ["budjet", "valid fields", "budget"]),
     (SMALL + "[options.pso]\nno_such_option = 1\n", [], ["options.pso", "no_such_option"]),
     (SMALL + 'reference = "gwo"\n', [], ["reference", "gwo", "izoa"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="no_such_module_x:f"), [],
+     ["problem 'mine'", "function", "no_such_module_x", "cannot be imported"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:no_such_name"), [],
+     ["function", "math:no_such_name", "cannot be imported", "AttributeError"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:pi"), [],
+     ["math:pi", "not a function"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:fsum")
+     + 'vectorized = "no"\n', [], ["vectorized", "true or false", "'no'"]),
     (SMALL, ["--methods", "izoa,nope"], ["methods", "nope", "woa"]),
     (SMALL, ["--budget", "10"], ["budget", "pop_size"]),
     (SMALL, ["--runs", "0"], ["--runs", "at least 1"]),
@@ -585,6 +601,78 @@ def test_adding_runs_and_methods_reuses_the_stored_runs(tmp_path, capsys):
     assert "(4 already stored, 14 run now" in capsys.readouterr().out
     assert run_cli(str(path), "--executor", "serial", "--out", str(tmp_path / "once")) == 0
     assert_same_results(out, tmp_path / "once")
+
+
+def test_a_narrower_run_reports_its_selection_and_keeps_the_other_runs(tmp_path, capsys):
+    path = write_study(tmp_path, "n", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    full_runs, full_curves = comparable(out)
+    capsys.readouterr()
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--runs", "2",
+                   "--methods", "izoa", "--problems", "F1") == 0
+    assert "16 other runs stored" in capsys.readouterr().out
+    runs, curves = comparable(out)  # the tables and the report: the 2 runs asked for
+    assert len(runs) == 2 and set(curves["run"]) == {0, 1} and set(runs["method"]) == {"izoa"}
+    assert len((out / "runs.jsonl").read_text().splitlines()) == 18  # the others are kept
+    text = (out / "report.md").read_text()
+    assert "2 runs stored, 2 compared" in text and "also stores 16 runs outside" in text
+    assert pd.read_csv(out / "summary.csv")["method"].tolist() == ["izoa"]
+    # the whole study again: every run reused, the tables as before
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    assert "(18 already stored, 0 run now" in capsys.readouterr().out
+    runs, curves = comparable(out)
+    pd.testing.assert_frame_equal(runs, full_runs)
+    pd.testing.assert_frame_equal(curves, full_curves)
+    assert "outside this selection" not in (out / "report.md").read_text()
+
+
+def test_fresh_discards_only_the_runs_of_the_selection(tmp_path, capsys):
+    path = write_study(tmp_path, "r", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    full_runs, _ = comparable(out)
+    lines = (out / "runs.jsonl").read_text().splitlines()
+    capsys.readouterr()
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--methods", "izoa",
+                   "--problems", "F8", "--fresh") == 0
+    assert "(0 already stored, 3 run now" in capsys.readouterr().out
+    after = (out / "runs.jsonl").read_text().splitlines()
+    dropped = [json.loads(line) for line in lines if line not in after]
+    assert len(after) == 18 and len(dropped) == 3  # the 15 others are kept as they were
+    assert {(r["problem"]["name"], r["method"]) for r in dropped} == {("F8", "izoa")}
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    assert "(18 already stored, 0 run now" in capsys.readouterr().out  # the rerun is the same
+    pd.testing.assert_frame_equal(comparable(out)[0], full_runs)
+
+
+def test_a_failed_run_does_not_stop_a_changed_configuration(tmp_path, monkeypatch):
+    (tmp_path / "scalar_objective.py").write_text(textwrap.dedent("""
+        import numpy as np
+
+        def sphere(x):
+            return float((np.asarray(x) ** 2).sum())
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    text = """
+        runs = 2
+        budget = 300
+        methods = ["izoa"]
+        problems = ["mine"]
+        [problem.mine]
+        kind = "python"
+        function = "scalar_objective:sphere"
+        bounds = [[-1.0, 1.0], [-1.0, 1.0]]
+    """
+    out = tmp_path / "out"
+    assert run_cli(str(write_study(tmp_path, "v", text)), "--executor", "serial",
+                   "--out", str(out)) == 1  # the default, vectorized = true, is wrong for it
+    error = pd.read_csv(out / "runs.csv", keep_default_na=False)["error"][0]
+    assert "vectorized = false" in error  # the error says how to fix it
+    fixed = text.replace('bounds = ', 'vectorized = false\n        bounds = ')
+    assert run_cli(str(write_study(tmp_path, "v", fixed)), "--executor", "serial",
+                   "--out", str(out)) == 0
+    assert (pd.read_csv(out / "runs.csv")["status"] == "ok").all()
 
 
 def test_a_run_whose_objective_raises_is_recorded_as_failed(tmp_path, monkeypatch):
