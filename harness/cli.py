@@ -120,7 +120,8 @@ def _fail(message: str) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     from harness import study as study_mod
-    from harness.runner import ConfigChanged, run_study
+    from harness.runner import Refused, run_study
+    from harness.store import Store
 
     executor = args.executor
     if args.scheduler:
@@ -141,8 +142,13 @@ def _run(args: argparse.Namespace) -> int:
         outcome = run_study(study, out, executor=executor, workers=args.workers,
                             scheduler=args.scheduler, fresh=args.fresh,
                             progress=not args.no_progress)
-    except ConfigChanged as exc:
+    except Refused as exc:
         return _fail(str(exc))
+    except KeyboardInterrupt:  # every finished run is in the store already
+        stored = len(Store(out).load())
+        print(f"\ninterrupted: {stored} runs are stored in {out}; run the same command again to "
+              "resume", file=sys.stderr)
+        return 130
     print(f"{study.name}: {outcome.planned} runs ({outcome.skipped} already stored, "
           f"{outcome.executed} run now, {outcome.failed} failed) in {outcome.wall_time_s:.1f} s; "
           f"report: {outcome.folder / 'report.md'}")
@@ -153,8 +159,12 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from harness import report
+    from harness import plots, report
 
+    try:
+        plots.style_rc()  # a bad HARNESS_PLOT_STYLE, named, before any work
+    except ValueError as exc:
+        return _fail(str(exc))
     try:
         path = report.build(args.folder)
     except (FileNotFoundError, report.ReportError) as exc:

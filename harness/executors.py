@@ -70,8 +70,16 @@ def in_process(fn: Callable[[Any], Any], items: Iterable[Any]) -> Collect:
     return lambda: [fn(item) for item in items]
 
 
+class ExecutorUnavailable(RuntimeError):
+    """The executor cannot start (e.g. its Dask scheduler cannot be reached)."""
+
+
 class _Executor:
     description = ""
+
+    def start(self) -> None:
+        """Make sure the executor can run, before the study writes anything (workers start
+        lazily otherwise)."""
 
     def __enter__(self):
         return self
@@ -210,6 +218,15 @@ class DaskExecutor(_Executor):
                             else f"dask (LocalCluster, {self.workers} workers)")
         self._client = None
         self._cluster = None
+
+    def start(self) -> None:
+        if self.scheduler:  # (a LocalCluster starts when the first runs go out)
+            try:
+                self._connect()
+            except (OSError, TimeoutError) as exc:
+                raise ExecutorUnavailable(
+                    f"cannot reach the Dask scheduler at {self.scheduler!r} (--scheduler): "
+                    f"{type(exc).__name__}: {exc}") from None
 
     def _connect(self):
         from distributed import Client, LocalCluster

@@ -18,6 +18,7 @@ The order of operations is what keeps a study honest:
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -30,7 +31,11 @@ from harness.study import Study
 TABLE_REFRESH_S = 15.0
 
 
-class ConfigChanged(RuntimeError):
+class Refused(RuntimeError):
+    """The study cannot start as asked; nothing has been run or written."""
+
+
+class ConfigChanged(Refused):
     """The folder holds runs made with another configuration than the one asked for now."""
 
 
@@ -106,7 +111,14 @@ def run_study(study: Study, out: str | Path, *, executor: str = "process",
     else:
         check_compatible(tasks, stored)
     pending = [t for t in tasks if not _finished(stored.get(key_of(t)), t)]
+    _check_writable(store.folder)
+    if build_report:
+        _check_plot_style()
     runner = executors.make(executor, workers=workers, scheduler=scheduler)
+    try:
+        runner.start()
+    except executors.ExecutorUnavailable as exc:
+        raise Refused(str(exc)) from None
 
     if fresh:
         store.discard(planned)
@@ -152,6 +164,28 @@ def run_study(study: Study, out: str | Path, *, executor: str = "process",
 def _planned(records: dict, planned: set) -> list[dict[str, Any]]:
     """The records of this run's selection: the tables are about it (see harness.store)."""
     return [rec for key, rec in records.items() if key in planned]
+
+
+def _check_writable(folder: Path) -> None:
+    """Refuse a results folder that cannot be one, before any run is spent on it."""
+    if folder.exists() and not folder.is_dir():
+        raise Refused(f"the results folder {str(folder)!r} is a file, not a folder (--out)")
+    parent = folder
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir() or not os.access(parent, os.W_OK | os.X_OK):
+        raise Refused(f"the results folder {str(folder)!r} cannot be written: "
+                      f"{str(parent)!r} is not a writable folder (--out)")
+
+
+def _check_plot_style() -> None:
+    """A bad HARNESS_PLOT_STYLE fails now, not after the runs, when the figures are drawn."""
+    from harness import plots
+
+    try:
+        plots.style_rc()
+    except ValueError as exc:
+        raise Refused(str(exc)) from None
 
 
 def _finished(record: dict[str, Any] | None, task: dict[str, Any]) -> bool:

@@ -158,6 +158,56 @@ def test_bad_study_or_flag_exits_nonzero_naming_the_field_and_writes_nothing(
     assert not out.exists()
 
 
+def test_an_unusable_folder_style_or_scheduler_is_refused_before_any_run(
+        tmp_path, capsys, monkeypatch):
+    import dask
+    import distributed  # noqa: F401  (its config defaults must exist outside the context below)
+
+    path = write_study(tmp_path, "u", SMALL)
+    afile = tmp_path / "afile"
+    afile.write_text("not a folder")
+    assert run_cli(str(path), "--executor", "serial", "--out", str(afile)) == 2
+    assert "is a file, not a folder (--out)" in capsys.readouterr().err
+    assert run_cli(str(path), "--executor", "serial", "--out", str(afile / "sub")) == 2
+    assert "cannot be written" in capsys.readouterr().err
+
+    out = tmp_path / "out"
+    monkeypatch.setenv("HARNESS_PLOT_STYLE", "no-such-style")
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 2
+    assert "plot style 'no-such-style'" in capsys.readouterr().err
+    assert cli.main(["report", str(out)]) == 2
+    assert "plot style 'no-such-style'" in capsys.readouterr().err
+    monkeypatch.delenv("HARNESS_PLOT_STYLE")
+
+    with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
+        assert run_cli(str(path), "--scheduler", "tcp://127.0.0.1:1", "--out", str(out)) == 2
+    err = capsys.readouterr().err
+    assert "cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'" in err
+    assert "Traceback" not in err and not out.exists()  # nothing written, nothing run
+
+
+def test_ctrl_c_says_how_many_runs_are_stored_and_how_to_resume(tmp_path, capsys, monkeypatch):
+    from harness import worker
+
+    real, calls = worker.execute, []
+
+    def interrupted_after_five(task):
+        calls.append(task)
+        if len(calls) > 5:
+            raise KeyboardInterrupt
+        return real(task)
+
+    monkeypatch.setattr(worker, "execute", interrupted_after_five)
+    path = write_study(tmp_path, "i", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 130
+    err = capsys.readouterr().err
+    assert f"interrupted: 5 runs are stored in {out}; run the same command again" in err
+    monkeypatch.setattr(worker, "execute", real)
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    assert "(5 already stored, 13 run now" in capsys.readouterr().out
+
+
 def test_unknown_study_name_lists_the_shipped_ones(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert cli.main(["run", "no-such-study"]) == 2
