@@ -50,6 +50,15 @@ def make(
     return cls(bounds, max_evals=max_evals, pop_size=pop_size, seed=seed, **options)
 
 
+#: scipy.optimize.minimize's arguments that have no meaning here, and what to do instead
+_SCIPY_ONLY = {
+    "args": "bind extra arguments with a lambda or functools.partial",
+    "x0": "a population method starts from points drawn in the bounds (seed= fixes them)",
+    "jac": "the methods here use no gradients",
+    "tol": "a run stops when its max_evals are used, or when the callback returns True",
+}
+
+
 def minimize(
     fun: Callable[..., Any],
     bounds: Sequence[Sequence[float]] | np.ndarray | Bounds,
@@ -87,11 +96,21 @@ def minimize(
     """
     if not callable(fun):
         raise TypeError(f"fun must be callable, got {type(fun).__name__}")
+    for name, instead in _SCIPY_ONLY.items():
+        if name in options:
+            raise TypeError(f"minimize() does not take {name!r} (scipy.optimize.minimize's); "
+                            f"{instead}")
     optimizer = make(method, bounds, max_evals=max_evals, pop_size=pop_size, seed=seed, **options)
     while not optimizer.done:
         X = optimizer.ask()
         if vectorized:
             values = fun(X)
+            count = np.size(values)  # (tell checks the values themselves)
+            if count != len(X):
+                raise ValueError(
+                    f"with vectorized=True, fun(X) must return one value per row of X: got "
+                    f"{count} values for X of shape {X.shape} (for a function of one point, "
+                    "leave vectorized=False)")
         else:
             values = [real_value(fun(x), i) for i, x in enumerate(X)]
         optimizer.tell(values)

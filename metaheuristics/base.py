@@ -315,7 +315,7 @@ class Optimizer:
         Fields: x, fun, nfev, nit, success, message, history (array (k, 2) of (evaluations
         used, best-so-far value) at every improvement and at the end), method, nan_count,
         max_evals. Can be called at any time; ``success`` is True once the whole budget is
-        spent.
+        spent, unless no evaluation had a finite value (``fun`` is then inf).
         """
         rows = list(self._history)
         if self.nfev and (not rows or rows[-1][0] != self.nfev):
@@ -327,12 +327,15 @@ class Optimizer:
                 message = f"The algorithm finished after {self.nfev} evaluations."
         else:
             message = f"Running: {self.nfev} of {self.max_evals} evaluations used."
+        found = bool(np.isfinite(self._best_f))
+        if self.done and not found:
+            message += " No evaluation had a finite value (NaN counts as +inf)."
         return OptimizeResult(
             x=None if self._best_x is None else self._best_x.copy(),
             fun=self._best_f,
             nfev=self.nfev,
             nit=self.nit,
-            success=self.nfev >= self.max_evals,
+            success=self.nfev >= self.max_evals and found,
             message=message,
             history=history,
             method=self.name,

@@ -341,6 +341,7 @@ def test_all_nan_objective_gives_inf():
     assert res.fun == np.inf and res.nfev == 35 and res.nan_count == 35
     assert res.x is not None and np.all(res.x >= FAR_BOUNDS[:, 0])
     assert np.array_equal(res.history, [[35, np.inf]])
+    assert not res.success and "No evaluation had a finite value" in res.message
 
 
 @pytest.mark.parametrize(
@@ -367,14 +368,25 @@ def test_real_number_types_are_accepted(value, expected):
 
 
 def test_vectorised_objective_errors():
-    with pytest.raises(ValueError, match="expected 10 objective values"):
+    with pytest.raises(ValueError, match=r"one value per row of X: got 11 values for X of "
+                                         r"shape \(10, 4\)"):
         run("gwo", lambda X: np.zeros(len(X) + 1), vectorized=True)
+    # a function of one point passed as vectorized: the message says what to change
+    with pytest.raises(ValueError, match="got 1 values .* leave vectorized=False"):
+        run("gwo", lambda x: float(np.sum(x ** 2)), vectorized=True)
     with pytest.raises(TypeError, match="real numbers"):
         run("gwo", lambda X: np.array(["x"] * len(X)), vectorized=True)
     with pytest.raises(TypeError, match="real number"):
         run("gwo", lambda X: [None] * len(X), vectorized=True)
     with pytest.raises(TypeError, match="callable"):
         mh.minimize("not a function", FAR_BOUNDS, max_evals=20)
+
+
+@pytest.mark.parametrize("name, hint", [("args", "functools.partial"), ("x0", "seed="),
+                                        ("jac", "gradients"), ("tol", "max_evals")])
+def test_scipy_only_arguments_are_named_as_such(name, hint):
+    with pytest.raises(TypeError, match=f"minimize\\(\\) does not take '{name}'.*{hint}"):
+        mh.minimize(lambda x: 0.0, FAR_BOUNDS, "pso", max_evals=20, **{name: (1.0,)})
 
 
 # --------------------------------------------------------------------------- callback
