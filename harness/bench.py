@@ -41,7 +41,7 @@ Figures (``--only`` takes the group names in brackets):
 ``--quick`` (about 30 s) shrinks batches, repeats and the study; its figures are a smoke test,
 not the measurement; the full bench takes about 1.5 minutes on 2 cores. Exit status: 0 every
 target met, 1 a target missed or a figure could not be measured (the table says which), 2 a bad
-flag.
+flag; with ``--quick``, a missed target (the table still marks it) does not make it 1.
 """
 
 from __future__ import annotations
@@ -757,7 +757,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"\n{info['mode']} bench: {info['bench wall time']} on {info['cpu']} "
           f"({settings.cores} cores, load {info['load average (1, 5, 15 min) at end']}); "
           f"written to {out}")
-    bad = [r for r in bench.rows if r.result in ("FAIL", "ERROR")]
+    # --quick is a smoke test: its figures are too small to judge a target, only its errors count
+    bad = [r for r in bench.rows
+           if r.result == "ERROR" or (r.result == "FAIL" and not settings.quick)]
     return 1 if bad else 0
 
 

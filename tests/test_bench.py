@@ -20,7 +20,7 @@ def quick_csv(tmp_path_factory):
 
 def test_quick_bench_writes_the_table(quick_csv, capsys):
     code, out = quick_csv
-    assert code in (0, 1)  # 1: a target missed on this machine; never an error of the bench
+    assert code == 0  # --quick: a missed target is marked in the table, not in the exit code
     text = out.read_text()
     header = [line for line in text.splitlines() if line.startswith("# ")]
     keys = {line[2:].split(":", 1)[0] for line in header}
