@@ -334,10 +334,24 @@ def _make_renderer(mode, fps):
     return LegRenderer(mode, fps=fps)
 
 
+class _ScenarioChoice:
+    """The environments' ``scenario`` attribute (the scenario of the episodes that start next),
+    checked whenever it is set — by the constructor, or later with ``set_attr`` — so that an
+    unknown name fails there, not at an autoreset hundreds of steps later."""
+
+    @property
+    def scenario(self):
+        return self._scenario
+
+    @scenario.setter
+    def scenario(self, value):
+        if not (isinstance(value, str) and value == "sample"):
+            get_scenario(value)  # raises naming the valid choices
+        self._scenario = value
+
+
 def _configure(env, scenario, per_joint, weights, bounds, control_dt, render_mode):
     """Check and store the arguments the three environments share."""
-    if not (isinstance(scenario, str) and scenario == "sample"):
-        get_scenario(scenario)  # fail early on an unknown name
     weights = Weights() if weights is None else weights
     if not isinstance(weights, Weights):
         raise TypeError(f"weights must be exo_env.Weights, got {type(weights).__name__}")
@@ -377,7 +391,7 @@ def _close_renderer(env):
         env._renderer = None
 
 
-class ExoAdmittanceEnv(gym.Env):
+class ExoAdmittanceEnv(_ScenarioChoice, gym.Env):
     r"""Variable admittance control of a lower-limb rehabilitation exoskeleton.
 
     ## Description
@@ -532,7 +546,7 @@ class ExoAdmittanceEnv(gym.Env):
         _close_renderer(self)
 
 
-class ExoAdmittanceVectorEnv(VectorEnv):
+class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
     """``num_envs`` copies of :class:`ExoAdmittanceEnv` stepped together.
 
     A step is one compiled call, parallel over blocks of episodes
@@ -681,7 +695,7 @@ class ExoAdmittanceVectorEnv(VectorEnv):
         self._renderers = None
 
 
-class ExoAdmittanceTuningEnv(gym.Env):
+class ExoAdmittanceTuningEnv(_ScenarioChoice, gym.Env):
     """Admittance tuning as a one-step episode: a parameter vector in, −J out.
 
     ## Description

@@ -90,6 +90,9 @@ def test_exo_vec_env_per_env_reset_options_and_attributes():
         ours.set_attr("scenario", "weak", indices=[0])
     ours.set_attr("scenario", "weak")
     assert ours.venv.scenario == "weak"
+    with pytest.raises(ValueError, match="unknown scenario 'bogus'; valid names: .*nominal"):
+        ours.set_attr("scenario", "bogus")  # now, not at the next autoreset
+    assert ours.venv.scenario == "weak"
     with pytest.raises(ValueError, match=r"env 2"):
         bad = np.zeros((n, 3), np.float32)
         bad[2, 0] = np.nan
