@@ -265,8 +265,13 @@ def win_tie_loss(pairs: pd.DataFrame) -> pd.DataFrame:
 
 def mean_matrix(usable: pd.DataFrame, methods: list[str] | None = None) -> pd.DataFrame:
     """Problems x methods of mean compared values, complete rows only (the Friedman blocks)."""
-    matrix = compared_values(usable).pivot_table(
-        index="problem", columns="method", values="value", aggfunc="mean", sort=False)
+    values = compared_values(usable)
+    # np.mean, as in summary.csv (pandas' own mean sums in another order: the last digits differ)
+    means = values.groupby(["problem", "method"], sort=False)["value"].agg(
+        lambda v: float(np.mean(v.to_numpy(dtype=float))))
+    matrix = means.unstack("method")
+    matrix = matrix.reindex(index=list(dict.fromkeys(values["problem"])),
+                            columns=list(dict.fromkeys(values["method"])))
     if methods is not None:
         matrix = matrix.reindex(columns=[m for m in methods if m in matrix.columns])
     return matrix.dropna(axis=0, how="any")

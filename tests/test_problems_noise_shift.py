@@ -591,3 +591,14 @@ def test_the_progress_bar_shows_the_compared_value_noise_free_on_noisy_problems(
         runner._note_best(best, rec)
     assert best == {"F3 (noise-free)": 2e-6, "F1": 3.0}  # not the luckier noisy 0.002
     assert runner._postfix(best, 0) == "best: F3 (noise-free) 2e-06 F1 3"
+
+
+def test_the_leaderboards_means_are_summarys_to_the_last_digit():
+    # values whose sum depends on the summation order (pandas' compensated mean gives 1/3)
+    runs = frame({("D", "ref"): [(1e16, 1e16), (1.0, 1.0), (-1e16, -1e16)],
+                  ("D", "m"): [(0.1, 0.1), (0.2, 0.2), (0.3, 0.3)]}, noisy=())
+    summary = stats.summary(runs, runs).set_index(["problem", "method"])["mean"]
+    matrix = stats.mean_matrix(runs, ["ref", "m"])
+    assert matrix.loc["D", "ref"] == summary[("D", "ref")] == np.mean([1e16, 1.0, -1e16])
+    assert matrix.loc["D", "m"] == summary[("D", "m")]
+    assert list(matrix.columns) == ["ref", "m"]
