@@ -257,7 +257,7 @@ def override(study: Study, *, methods: list[str] | None = None,
     where = f"study {study.name!r}"
     changes: dict[str, Any] = {}
     if methods:
-        methods = list(methods)
+        methods = [_method_name(m) for m in methods]
         if study.reference in study.methods and study.reference not in methods:
             methods.insert(0, study.reference)
         changes["methods"] = tuple(methods)
@@ -281,11 +281,12 @@ def check(study: Study, *, problem_names: list[str]) -> Study:
         raise StudyError(f"{where}: field 'methods' is empty")
     if not problem_names:
         raise StudyError(f"{where}: field 'problems' is empty")
+    valid_methods = methods_mod.available()
+    study = _canonical_method_names(study)
     for field_name, items in (("methods", study.methods), ("problems", problem_names)):
         dupes = sorted({i for i in items if list(items).count(i) > 1})
         if dupes:
             raise StudyError(f"{where}: field {field_name!r} lists {dupes[0]!r} twice")
-    valid_methods = methods_mod.available()
     for method in study.methods:
         if method not in valid_methods:
             raise StudyError(
@@ -334,6 +335,23 @@ def check(study: Study, *, problem_names: list[str]) -> Study:
             )
         study = replace(study, reference=study.methods[0])
     return study
+
+
+def _method_name(method: Any) -> Any:
+    """Method names are case-insensitive ("PSO" is pso), as in metaheuristics.make; the runs
+    are stored under the canonical name, so that the two spellings share them. Unknown names
+    are left as they are (for the check to name them)."""
+    if not isinstance(method, str):
+        return method
+    canonical = {name.lower(): name for name in methods_mod.available()}
+    return canonical.get(method.lower(), method)
+
+
+def _canonical_method_names(study: Study) -> Study:
+    name_of = _method_name
+    return replace(study, methods=tuple(name_of(m) for m in study.methods),
+                   options={name_of(m): opts for m, opts in study.options.items()},
+                   reference=name_of(study.reference))
 
 
 def _int(value: Any, where: str, name: str, *, minimum: int) -> int:

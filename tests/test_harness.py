@@ -208,6 +208,20 @@ def test_ctrl_c_says_how_many_runs_are_stored_and_how_to_resume(tmp_path, capsys
     assert "(5 already stored, 13 run now" in capsys.readouterr().out
 
 
+def test_method_names_are_case_insensitive_and_stored_canonically(tmp_path):
+    lower = study.load(str(write_study(tmp_path, "a", SMALL + "[options.pso]\nw_end = 0.5\n")))
+    mixed = study.load(str(write_study(tmp_path, "b", SMALL.replace('"izoa", "pso"', '"IZOA", '
+                                                                    '"Pso"')
+                                       + 'reference = "IZOA"\n[options.PSO]\nw_end = 0.5\n')))
+    assert mixed.methods == lower.methods == ("izoa", "pso", "random")
+    assert mixed.reference == "izoa" and mixed.options == lower.options == {"pso": {"w_end": 0.5}}
+    assert [t["config_hash"] for t in mixed.tasks()] == [t["config_hash"] for t in lower.tasks()]
+    flagged = study.override(lower, methods=["PSO", "Random"])
+    assert flagged.methods == ("izoa", "pso", "random")  # (the reference is always kept)
+    with pytest.raises(study.StudyError, match="lists 'pso' twice"):
+        study.override(lower, methods=["pso", "PSO"])
+
+
 def test_unknown_study_name_lists_the_shipped_ones(tmp_path, capsys, monkeypatch):
     monkeypatch.chdir(tmp_path)
     assert cli.main(["run", "no-such-study"]) == 2
