@@ -105,23 +105,29 @@ class Store:
 
     def clear(self) -> None:
         """Remove the stored runs and everything derived from them."""
-        for name in [self.LOG, "study.json", *DERIVED]:
+        self._remove([self.LOG, "study.json", *DERIVED])
+
+    def discard(self, keys: Iterable[Key]) -> int:
+        """``--fresh``: forget the stored runs with these keys, and everything derived (it is
+        rebuilt); the folder's other runs stay in the log, which is replaced in one atomic step
+        (a kill leaves the old log or the new one). Returns how many runs stay."""
+        drop = set(keys)
+        kept = [rec for key, rec in self.load().items() if key not in drop]
+        if not kept:
+            self.clear()
+            return 0
+        atomic_write_text(self.log_path, "".join(
+            json.dumps(rec, sort_keys=True) + "\n" for rec in kept))
+        self._remove(["study.json", *DERIVED])
+        return len(kept)
+
+    def _remove(self, names: Iterable[str]) -> None:
+        for name in names:
             path = self.folder / name
             if path.is_dir():
                 shutil.rmtree(path)
             elif path.exists():
                 path.unlink()
-
-    def discard(self, keys: Iterable[Key]) -> int:
-        """``--fresh``: forget the stored runs with these keys, and everything derived (it is
-        rebuilt); the folder's other runs stay in the log. Returns how many runs stay."""
-        drop = set(keys)
-        kept = [rec for key, rec in self.load().items() if key not in drop]
-        self.clear()
-        if kept:
-            atomic_write_text(self.log_path, "".join(
-                json.dumps(rec, sort_keys=True) + "\n" for rec in kept))
-        return len(kept)
 
     # -- derived files ---------------------------------------------------------------------
 
