@@ -218,10 +218,10 @@ class AdmittanceTask:
         if params is None:
             adm, active, p = np.ones(6), False, None
         else:
-            arr, single = self._validate(params)
-            if not single:
+            if np.shape(params) != (self.dim,):
                 raise ValueError(f"rollout simulates one episode: params must have shape "
                                  f"({self.dim},) for {self.names}, got {np.shape(params)}")
+            arr, _ = self._validate(params)
             p = arr[0]
             adm, active = expand_admittance(arr)[0], True
         trace, acc, status = simulate_trace(adm, self._packed, index, active)

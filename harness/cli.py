@@ -6,8 +6,9 @@ runs. ``list`` prints studies, problems and methods. ``export DIR --format iohpr
 the curves for IOHanalyzer.
 
 Exit status: 0 done; 1 the study ran but some runs failed (they are recorded and reported);
-2 nothing was done because a study field, a flag or the stored configuration is wrong -- the
-message names the field and the valid choices, and nothing is written.
+2 nothing was done because a study field, a flag, the results folder or the stored
+configuration is wrong -- the message names the field and the valid choices, and nothing is
+written; 130 interrupted (the finished runs are stored).
 
 ``bench`` is the hook of the performance issue: its implementation lives in ``harness/bench.py``
 (a module exposing ``main(argv) -> int``) and receives every argument after ``bench``.
@@ -121,7 +122,7 @@ def _fail(message: str) -> int:
 def _run(args: argparse.Namespace) -> int:
     from harness import study as study_mod
     from harness.runner import Refused, run_study
-    from harness.store import Store
+    from harness.store import Store, StoreError
 
     executor = args.executor
     if args.scheduler:
@@ -142,12 +143,15 @@ def _run(args: argparse.Namespace) -> int:
         outcome = run_study(study, out, executor=executor, workers=args.workers,
                             scheduler=args.scheduler, fresh=args.fresh,
                             progress=not args.no_progress)
-    except Refused as exc:
+    except (Refused, StoreError) as exc:
         return _fail(str(exc))
     except KeyboardInterrupt:  # every finished run is in the store already
-        stored = len(Store(out).load())
-        print(f"\ninterrupted: {stored} runs are stored in {out}; run the same command again to "
-              "resume", file=sys.stderr)
+        planned = {(t["problem"]["name"], t["method"], t["run"]) for t in study.tasks()}
+        done = sum(key in planned and rec.get("status") == "ok"
+                   for key, rec in Store(out).load().items())
+        again = "the same command without --fresh" if args.fresh else "the same command"
+        print(f"\ninterrupted: {done} of the {len(planned)} runs are stored in {out}; run "
+              f"{again} again to resume", file=sys.stderr)
         return 130
     print(f"{study.name}: {outcome.planned} runs ({outcome.skipped} already stored, "
           f"{outcome.executed} run now, {outcome.failed} failed) in {outcome.wall_time_s:.1f} s; "
@@ -160,6 +164,7 @@ def _run(args: argparse.Namespace) -> int:
 
 def _report(args: argparse.Namespace) -> int:
     from harness import plots, report
+    from harness.store import StoreError
 
     try:
         plots.style_rc()  # a bad HARNESS_PLOT_STYLE, named, before any work
@@ -167,7 +172,7 @@ def _report(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     try:
         path = report.build(args.folder)
-    except (FileNotFoundError, report.ReportError) as exc:
+    except (FileNotFoundError, report.ReportError, StoreError) as exc:
         return _fail(str(exc))
     print(f"report: {path}")
     return 0
@@ -194,10 +199,11 @@ def _list(args: argparse.Namespace) -> int:
 
 def _export(args: argparse.Namespace) -> int:
     from harness import export
+    from harness.store import StoreError
 
     try:
         path = export.export(args.folder, fmt=args.format, out=args.out)
-    except (FileNotFoundError, export.IdCollision) as exc:
+    except (FileNotFoundError, export.IdCollision, StoreError) as exc:
         return _fail(str(exc))
     print(f"exported to {path}")
     return 0

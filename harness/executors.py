@@ -223,7 +223,8 @@ class DaskExecutor(_Executor):
         if self.scheduler:  # (a LocalCluster starts when the first runs go out)
             try:
                 self._connect()
-            except (OSError, TimeoutError) as exc:
+            except (OSError, TimeoutError, ValueError, TypeError) as exc:  # (ValueError: a
+                # malformed address, e.g. without its port)
                 raise ExecutorUnavailable(
                     f"cannot reach the Dask scheduler at {self.scheduler!r} (--scheduler): "
                     f"{type(exc).__name__}: {exc}") from None

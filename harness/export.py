@@ -116,10 +116,13 @@ def assign_ids(specs: list[Spec]) -> dict[str, int]:
 
 
 def export(folder: str | Path, *, fmt: str = "iohprofiler", out: str | Path | None = None) -> Path:
-    """Write the usable runs of the study in ``folder`` to ``out`` (``folder/iohprofiler``)."""
+    """Write the usable runs of the study in ``folder`` (the selection of its last run, as the
+    report) to ``out``. The default, ``folder/iohprofiler``, is a derived folder: it is emptied
+    first, so that it holds this export only; another ``out`` keeps what else it holds."""
     if fmt not in FORMATS:
         raise ValueError(f"unknown format {fmt!r}; valid choices: {', '.join(FORMATS)}")
     folder = Path(folder)
+    derived = out is None
     out = Path(out) if out is not None else folder / "iohprofiler"
     runs, curves = read_runs(folder)
     settings = Store(folder).read_settings()
@@ -129,6 +132,8 @@ def export(folder: str | Path, *, fmt: str = "iohprofiler", out: str | Path | No
     problems = [p for p in problem_order if p in present] + sorted(present - set(problem_order))
     specs = _specs(folder, settings, problems)
     ids = assign_ids([specs[p] for p in problems])  # checked before anything is written
+    if derived and out.is_dir():
+        shutil.rmtree(out)
     for method, by_method in usable.groupby("method", sort=False):
         root = out / safe_name(method)
         for problem in problems:

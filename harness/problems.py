@@ -278,7 +278,7 @@ def _check_importable(where: str, key: str, path: str) -> None:
     module_name, _, attr = path.partition(":")
     try:
         fn = getattr(importlib.import_module(module_name), attr)
-    except (ImportError, AttributeError) as exc:
+    except Exception as exc:  # ImportError, AttributeError, or the module's own error
         raise ProblemError(f"{where}: field {key!r} is {path!r}, which cannot be imported "
                            f"({type(exc).__name__}: {exc}); the module must be importable "
                            "from where the study runs") from None

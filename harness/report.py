@@ -46,7 +46,11 @@ def build(folder: str | Path, map_async=None) -> Path:
     runs, curves = read_runs(folder)
     settings = Store(folder).read_settings()
     if runs.empty:
-        raise ReportError(f"{str(folder)!r} holds no runs yet")
+        others = outside_selection(folder)
+        raise ReportError(
+            f"{str(folder)!r} holds no runs yet" if not others else
+            f"{str(folder)!r}: none of its {others} stored runs belongs to the selection of its "
+            "last run (study.json); run that selection, or the wider one again")
     _check_equal_budgets(runs)
     methods = _ordered(settings.get("methods", []), runs["method"])
     problems = _ordered([p["name"] for p in settings.get("problems", [])], runs["problem"])
@@ -95,6 +99,10 @@ def build(folder: str | Path, map_async=None) -> Path:
     cd = plots.write(figures / "critical_difference.png", cd_png) if cd_png else None
     for path, png in zip([*convergence.values(), boxes], drawn()):
         plots.write(path, png)
+    written = {*convergence.values(), boxes, cd}
+    for stale in figures.glob("*.png"):  # of an earlier, wider selection: not this report's
+        if stale not in written:
+            stale.unlink()
 
     text = _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried,
                      board, reference, methods, problems, convergence, boxes, cd, table2, basis,

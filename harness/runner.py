@@ -112,6 +112,10 @@ def run_study(study: Study, out: str | Path, *, executor: str = "process",
         check_compatible(tasks, stored)
     pending = [t for t in tasks if not _finished(stored.get(key_of(t)), t)]
     _check_writable(store.folder)
+    if not store.exists() and (store.folder / "runs.csv").exists():
+        raise Refused(f"{str(store.folder)!r} holds runs.csv but not its log, {Store.LOG}: its "
+                      "runs can be reported (harness report) but not resumed or extended; "
+                      "use --out for another folder")
     if build_report:
         _check_plot_style()
     runner = executors.make(executor, workers=workers, scheduler=scheduler)

@@ -54,6 +54,10 @@ def atomic_write_csv(path: Path, frame: pd.DataFrame) -> None:
     atomic_write_text(path, frame.to_csv(index=False, lineterminator="\n"))
 
 
+class StoreError(RuntimeError):
+    """A results folder that cannot be read or extended as it is."""
+
+
 class Store:
     """Read and append the runs of one study folder."""
 
@@ -75,14 +79,21 @@ class Store:
         data = self.log_path.read_bytes()
         complete = data[: data.rfind(b"\n") + 1]
         records: dict[Key, dict[str, Any]] = {}
-        for line in complete.splitlines():
+        for number, line in enumerate(complete.splitlines(), 1):
             if not line.strip():
                 continue
             try:
                 record = json.loads(line)
             except json.JSONDecodeError:  # cannot happen with one appending writer; be safe
-                continue
-            records[key_of(record)] = record
+                continue  # (that run is simply run again)
+            try:
+                key = key_of(record)
+            except (KeyError, TypeError, ValueError) as exc:
+                # not a run this toolkit wrote (an edit by hand?): named, never used
+                raise StoreError(f"{str(self.log_path)!r}, line {number}, is not a stored run "
+                                 f"({type(exc).__name__}: {exc}); remove or repair that line"
+                                 ) from None
+            records[key] = record
         return records
 
     def _cut_partial_line(self) -> None:

@@ -349,6 +349,12 @@ def _method_name(method: Any) -> Any:
 
 def _canonical_method_names(study: Study) -> Study:
     name_of = _method_name
+    spelled: dict[Any, Any] = {}
+    for method in study.options:
+        first = spelled.setdefault(name_of(method), method)
+        if first != method:
+            raise StudyError(f"study {study.name!r}: fields 'options.{first}' and "
+                             f"'options.{method}' are the same method; keep one")
     return replace(study, methods=tuple(name_of(m) for m in study.methods),
                    options={name_of(m): opts for m, opts in study.options.items()},
                    reference=name_of(study.reference))

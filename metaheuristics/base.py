@@ -327,7 +327,7 @@ class Optimizer:
                 message = f"The algorithm finished after {self.nfev} evaluations."
         else:
             message = f"Running: {self.nfev} of {self.max_evals} evaluations used."
-        found = bool(np.isfinite(self._best_f))
+        found = self._best_f < math.inf  # (−inf is found: it is the best value there is)
         if self.done and not found:
             message += " No evaluation had a finite value (NaN counts as +inf)."
         return OptimizeResult(

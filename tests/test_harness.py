@@ -145,6 +145,10 @@ bounds = [[-1.0, 1.0], [-1.0, 1.0]]
     (SMALL, ["--executor", "threads"], ["--executor", "serial", "process", "dask"]),
     (SMALL, ["--scheduler", "tcp://127.0.0.1:1", "--executor", "serial"], ["--scheduler",
                                                                            "dask"]),
+    (SMALL, ["--scheduler", "no-port-here"], ["cannot reach the Dask scheduler",
+                                              "'no-port-here'"]),
+    (SMALL + "[options.pso]\nw_end = 0.5\n[options.PSO]\nw_end = 0.9\n", [],
+     ["options.pso", "options.PSO", "same method"]),
 ])
 def test_bad_study_or_flag_exits_nonzero_naming_the_field_and_writes_nothing(
         tmp_path, capsys, body, flags, words):
@@ -202,7 +206,10 @@ def test_ctrl_c_says_how_many_runs_are_stored_and_how_to_resume(tmp_path, capsys
     out = tmp_path / "out"
     assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 130
     err = capsys.readouterr().err
-    assert f"interrupted: 5 runs are stored in {out}; run the same command again" in err
+    assert f"interrupted: 5 of the 18 runs are stored in {out}; run the same command again" in err
+    calls.clear()
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--fresh") == 130
+    assert "run the same command without --fresh again" in capsys.readouterr().err
     monkeypatch.setattr(worker, "execute", real)
     assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
     assert "(5 already stored, 13 run now" in capsys.readouterr().out
@@ -220,6 +227,17 @@ def test_method_names_are_case_insensitive_and_stored_canonically(tmp_path):
     assert flagged.methods == ("izoa", "pso", "random")  # (the reference is always kept)
     with pytest.raises(study.StudyError, match="lists 'pso' twice"):
         study.override(lower, methods=["pso", "PSO"])
+
+
+def test_a_module_that_fails_at_import_is_refused_when_the_study_is_checked(
+        tmp_path, capsys, monkeypatch):
+    (tmp_path / "broken_objective.py").write_text("raise RuntimeError('no licence server')\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    body = SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="broken_objective:f")
+    out = tmp_path / "out"
+    assert run_cli(str(write_study(tmp_path, "m", body)), "--out", str(out)) == 2
+    err = capsys.readouterr().err
+    assert "cannot be imported (RuntimeError: no licence server)" in err and not out.exists()
 
 
 def test_unknown_study_name_lists_the_shipped_ones(tmp_path, capsys, monkeypatch):
@@ -708,6 +726,71 @@ def test_fresh_discards_only_the_runs_of_the_selection(tmp_path, capsys):
     assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
     assert "(18 already stored, 0 run now" in capsys.readouterr().out  # the rerun is the same
     pd.testing.assert_frame_equal(comparable(out)[0], full_runs)
+
+
+def test_a_narrower_run_leaves_no_figure_or_export_of_the_wider_one(tmp_path, capsys):
+    path = write_study(tmp_path, "w", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    assert cli.main(["export", str(out), "--format", "iohprofiler"]) == 0
+    assert (out / "figures" / "convergence_F8.png").exists()
+    assert (out / "iohprofiler" / "pso").is_dir()
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--methods", "izoa",
+                   "--problems", "F1") == 0
+    figures = {p.name for p in (out / "figures").glob("*.png")}
+    assert figures == {"convergence_F1.png", "final_values.png"}  # (no CD for one method)
+    assert cli.main(["export", str(out), "--format", "iohprofiler"]) == 0
+    assert [p.name for p in (out / "iohprofiler").iterdir()] == ["izoa"]
+
+
+def test_an_interrupted_narrower_run_has_a_report_error_that_says_why(tmp_path, capsys):
+    path = write_study(tmp_path, "e", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    settings = json.loads((out / "study.json").read_text())
+    settings["problems"] = [{"name": "F2", "kind": "seed", "options": {"function": "F2"}}]
+    (out / "study.json").write_text(json.dumps(settings))  # as a run of F2 killed at once
+    capsys.readouterr()
+    assert cli.main(["report", str(out)]) == 2
+    assert "none of its 18 stored runs belongs to the selection" in capsys.readouterr().err
+
+
+def test_a_folder_that_cannot_be_extended_is_refused_by_name(tmp_path, capsys):
+    path = write_study(tmp_path, "x", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    log = out / "runs.jsonl"
+    lines = log.read_text().splitlines()
+    # a line that is JSON but no run (an edit by hand): named, in run, report and export
+    log.write_text("\n".join([lines[0], '{"note": "mine"}', *lines[1:]]) + "\n")
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 2
+    assert "line 2, is not a stored run" in capsys.readouterr().err
+    assert cli.main(["report", str(out)]) == 2 and "line 2" in capsys.readouterr().err
+    # only the CSVs left: they can be reported, not extended (and a run would rewrite them)
+    log.unlink()
+    before = (out / "runs.csv").read_bytes()
+    for flags in ([], ["--fresh", "--methods", "izoa"]):
+        assert run_cli(str(path), "--executor", "serial", "--out", str(out), *flags) == 2
+        assert "holds runs.csv but not its log" in capsys.readouterr().err
+    assert (out / "runs.csv").read_bytes() == before
+    assert cli.main(["report", str(out)]) == 0
+
+
+def test_fresh_interrupted_while_rewriting_the_log_keeps_the_old_log(tmp_path, monkeypatch):
+    from harness import store as store_mod
+
+    path = write_study(tmp_path, "k", SMALL)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    before = (out / "runs.jsonl").read_bytes()
+
+    def disk_full(path, text):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(store_mod, "atomic_write_text", disk_full)
+    with pytest.raises(OSError):
+        Store(out).discard([("F1", "izoa", 0)])
+    assert (out / "runs.jsonl").read_bytes() == before
 
 
 def test_a_failed_run_does_not_stop_a_changed_configuration(tmp_path, monkeypatch):

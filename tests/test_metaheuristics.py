@@ -7,6 +7,7 @@ NaN and non-number handling, and the ValueErrors for bad input.
 from __future__ import annotations
 
 import fractions
+import math
 import pickle
 import warnings
 
@@ -510,3 +511,8 @@ def test_options_are_resolved_and_reported():
     assert opt.options["w_start"] == opt.options["w_end"] == 0.7298
     assert opt.options["c1"] == 1.49618 and opt.options["c2"] == 1.0
     assert mh.make("izoa", FAR_BOUNDS, max_evals=100).options == mh.IZOA.defaults
+
+
+def test_minus_infinity_is_a_finite_search_success():
+    res = run("pso", lambda x: -math.inf if x[0] > 1001.5 else 1.0, max_evals=60)
+    assert res.fun == -math.inf and res.success and "finite" not in res.message

@@ -242,7 +242,7 @@ def test_bad_shapes_and_scenarios_raise():
     task = exo_env.AdmittanceTask()
     with pytest.raises(ValueError, match="shape"):
         task(np.ones((4, 6)))
-    with pytest.raises(ValueError, match=r"must have shape \(3,\) or \(n, 3\).*got \(2,\)"):
+    with pytest.raises(ValueError, match=r"rollout simulates one episode.*\(3,\).*got \(2,\)"):
         task.rollout([2.0, 12.0])
     with pytest.raises(ValueError, match=r"rollout simulates one episode.*got \(1, 3\)"):
         task.rollout([[2.0, 12.0, 52.0]])
