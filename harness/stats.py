@@ -118,7 +118,7 @@ def summary(usable: pd.DataFrame, runs: pd.DataFrame) -> pd.DataFrame:
         row = {
             "problem": problem, "method": method, "runs": len(sel), "failed": failed,
             "refused": int(len(where) - len(sel) - failed),
-            "budget": _first_value(r_budget[where]),
+            "budget": _count(_first_value(r_budget[where])),
             "value_of": u_value_of.get(problem, BEST),
             **_five(u_value[sel]),
             **{f"noisy_{k}": v
@@ -375,6 +375,11 @@ def _std(values: np.ndarray) -> float:
 
 def _stat(fn, values: np.ndarray, minimum: int = 1) -> float:
     return float(fn(values)) if len(values) >= minimum else math.nan
+
+
+def _count(value: float) -> int | float:
+    """An evaluation count as the integer it is (NaN stays NaN): 3030, not 3030.0, in CSVs."""
+    return int(value) if math.isfinite(value) else value
 
 
 def _first_value(values: np.ndarray) -> float:

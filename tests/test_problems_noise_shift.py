@@ -602,3 +602,10 @@ def test_the_leaderboards_means_are_summarys_to_the_last_digit():
     assert matrix.loc["D", "ref"] == summary[("D", "ref")] == np.mean([1e16, 1.0, -1e16])
     assert matrix.loc["D", "m"] == summary[("D", "m")]
     assert list(matrix.columns) == ["ref", "m"]
+
+
+def test_summary_budgets_are_integers_as_in_runs_csv():
+    runs = frame(LUCK)
+    budgets = stats.summary(runs, runs)["budget"]
+    assert budgets.dtype.kind == "i" and set(budgets) == {10}
+    assert "10.0" not in stats.summary(runs, runs).to_csv(index=False)
