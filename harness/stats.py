@@ -17,7 +17,8 @@ Definitions (also printed in report.md):
   time ERT = (sum of evaluations to target, or the budget for unsuccessful runs) / successes;
   these use the values the method saw (``best``, ``evals_to_target``), noisy or not.
 - Per problem, each method against the reference: two-sided Wilcoxon rank-sum test
-  (``scipy.stats.mannwhitneyu``), p-values Holm-corrected across problems for each method
+  (``scipy.stats.mannwhitneyu``; ``statistic`` is its U of the method against the reference),
+  p-values Holm-corrected across problems for each method
   (``statsmodels.stats.multitest.multipletests``); the Vargha-Delaney effect size
   A12 = P(method's value < reference's) + P(equal)/2, so A12 > 0.5 means the method is better;
   the mark is "+" (method significantly better than the reference), "-" (significantly worse) or
@@ -171,9 +172,9 @@ def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.D
             samples.append((values, ref))
             rows.append({"problem": problem, "method": method, "reference": reference,
                          "n": len(values), "n_reference": len(ref)})
-    p_values, a12 = rank_sum_tests(samples)
+    p_values, a12, u = rank_sum_tests(samples)
     table = pd.DataFrame(rows, columns=["problem", "method", "reference", "n", "n_reference"])
-    table["p_value"], table["a12"] = p_values, a12
+    table["statistic"], table["p_value"], table["a12"] = u, p_values, a12
     table["p_holm"] = math.nan
     with _cheap_gc_collect():
         for _method, idx in table.groupby("method", sort=False).groups.items():
@@ -185,8 +186,11 @@ def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.D
     return table
 
 
-def rank_sum_tests(samples: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
-    """Two-sided Wilcoxon rank-sum p-values and A12 of each (method, reference) sample pair.
+def rank_sum_tests(samples: list[tuple[np.ndarray, np.ndarray]]
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Two-sided Wilcoxon rank-sum p-values, A12 and the Mann-Whitney U statistic (of the method
+    against the reference, as ``mannwhitneyu(method, reference).statistic``) of each (method,
+    reference) sample pair.
 
     The same numbers as one ``scipy.stats.mannwhitneyu(method, reference)`` call per pair
     (and :func:`vargha_delaney`), computed with one vectorised call per batch of pairs that have
@@ -199,6 +203,7 @@ def rank_sum_tests(samples: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.nda
 
     p_values = np.full(len(samples), math.nan)
     a12 = np.full(len(samples), math.nan)
+    u = np.full(len(samples), math.nan)
     batches: dict[tuple[int, int, str], list[int]] = {}
     for i, (values, ref) in enumerate(samples):
         n, m = len(values), len(ref)
@@ -208,6 +213,7 @@ def rank_sum_tests(samples: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.nda
         if np.isnan(both).any():  # scipy's own NaN handling, pair by pair
             result = mannwhitneyu(values, ref, alternative="two-sided")
             p_values[i], a12[i] = float(result.pvalue), vargha_delaney(values, ref)
+            u[i] = float(result.statistic)
             continue
         ties = np.unique(both).size < both.size
         method = "asymptotic" if (n > 8 and m > 8) or ties else "exact"
@@ -217,11 +223,12 @@ def rank_sum_tests(samples: list[tuple[np.ndarray, np.ndarray]]) -> tuple[np.nda
         y = np.vstack([samples[i][1] for i in index])
         result = mannwhitneyu(x, y, alternative="two-sided", axis=1, method=method)
         p_values[index] = result.pvalue
+        u[index] = result.statistic
         # A12 = U(reference, method) / (n m), and U(reference, method) = n m - U(method, reference)
         a12[index] = (n * m - result.statistic) / (n * m)
         identical = np.all(x == x[:, :1], axis=1) & np.all(y == x[:, :1], axis=1)
         p_values[np.asarray(index)[identical]] = 1.0  # identical samples: nothing to test
-    return p_values, a12
+    return p_values, a12, u
 
 
 @contextlib.contextmanager
@@ -312,7 +319,8 @@ def tests_table(pairs: pd.DataFrame, wtl: pd.DataFrame, fried: dict,
                 reference: str) -> pd.DataFrame:
     """Everything tests.csv holds, in one long table with a ``section`` column:
 
-    ``pairwise`` (problem, method, p_value, p_holm, a12, mark), ``wtl`` (method, wins/ties/losses
+    ``pairwise`` (problem, method, statistic: the Mann-Whitney U of the method's values against
+    the reference's, p_value, p_holm, a12, mark), ``wtl`` (method, wins/ties/losses
     in ``value`` as "W/T/L"), ``friedman`` (statistic and p_value), ``rank`` (method, average
     rank in ``value``) and ``posthoc`` (method vs other, Nemenyi p in ``p_value``).
     """

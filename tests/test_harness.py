@@ -974,10 +974,12 @@ def test_pairwise_statistics_against_scipy_and_statsmodels():
     assert table.loc["P1", "mark"] == "-" and table.loc["P1", "a12"] < 0.1
     assert table.loc["P3", "mark"] == "+" and table.loc["P3", "a12"] > 0.9
     assert table.loc["P2", "mark"] == "="
-    raw = [mannwhitneyu(frame[(frame.problem == p) & (frame.method == "m")]["best"],
-                        frame[(frame.problem == p) & (frame.method == "ref")]["best"]).pvalue
-           for p in ("P1", "P2", "P3")]
+    tests = [mannwhitneyu(frame[(frame.problem == p) & (frame.method == "m")]["best"],
+                          frame[(frame.problem == p) & (frame.method == "ref")]["best"])
+             for p in ("P1", "P2", "P3")]
+    raw = [t.pvalue for t in tests]
     assert np.allclose(table["p_value"], raw)
+    assert table["statistic"].tolist() == [t.statistic for t in tests]  # U, method vs reference
     assert np.allclose(table["p_holm"], multipletests(raw, method="holm")[1])
     wtl = stats.win_tie_loss(table.reset_index())
     assert wtl.iloc[0][["wins", "ties", "losses"]].tolist() == [1, 1, 1]
@@ -998,11 +1000,12 @@ def test_batched_rank_sum_tests_equal_one_scipy_call_per_pair():
             elif kind == "inf":
                 x[0] = np.inf
             samples.append((x, y))
-    p_values, a12 = stats.rank_sum_tests(samples)
-    for (x, y), p, a in zip(samples, p_values, a12):
+    p_values, a12, u = stats.rank_sum_tests(samples)
+    for (x, y), p, a, statistic in zip(samples, p_values, a12, u):
         if len(x) < 2 or len(y) < 2:
-            assert np.isnan(p) and np.isnan(a)
+            assert np.isnan(p) and np.isnan(a) and np.isnan(statistic)
             continue
+        assert statistic == mannwhitneyu(x, y, alternative="two-sided").statistic
         expected = 1.0 if np.all(x == x[0]) and np.all(y == x[0]) else \
             mannwhitneyu(x, y, alternative="two-sided").pvalue
         assert p == expected  # exactly: scipy's method choice is made per pair
