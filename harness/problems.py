@@ -141,10 +141,9 @@ def catalogue() -> dict[str, str]:
         return lines
     lines["exo"] = "exoskeleton admittance tuning, nominal scenario, J minimised (3-D)"
     for name, scenario in exo_env.SCENARIOS.items():
-        if name != "nominal":
-            lines[f"exo-{name}"] = f"exoskeleton task, scenario {name!r}: " + _first_line(
-                getattr(scenario, "description", "") or (type(scenario).__doc__ or "")
-            )
+        lines[f"exo-{name}"] = ("exo under another name; " if name == "nominal" else "") + (
+            f"exoskeleton task, scenario {name!r}: " + _first_line(
+                getattr(scenario, "description", "") or (type(scenario).__doc__ or "")))
     lines["exo-perjoint"] = "exoskeleton task, nominal, hip and knee tuned separately (6-D)"
     lines["exo-robust"] = "exoskeleton task, J averaged over every scenario (robust tuning)"
     lines["bbob-f<fid>-i<instance>-d<dim>"] = "a BBOB function through the optional ioh package"
@@ -186,7 +185,7 @@ def resolve(name: str, custom: dict[str, dict[str, Any]] | None = None) -> Probl
         return check(ProblemSpec(name, "bbob", {"fid": fid, "instance": instance, "dim": dim}))
     choices = [*SEED_FUNCTIONS, "F<n>-shifted", "F<n>-rotated", "F<n>-shifted-i<k>",
                "F<n>-rotated-i<k>", "exo", "exo-perjoint", "exo-robust"]
-    choices += [f"exo-{s}" for s in _scenario_names() if s != "nominal"]
+    choices += [f"exo-{s}" for s in _scenario_names()]
     choices += ["bbob-f<fid>-i<instance>-d<dim>", *sorted(custom)]
     raise ProblemError(f"unknown problem {name!r}; valid choices: {_csv(choices)}")
 
