@@ -73,7 +73,7 @@ class Study:
     budget: int
     seed: int = DEFAULT_SEED
     pop_size: int = DEFAULT_POP
-    reference: str = DEFAULT_REFERENCE
+    reference: str | None = None  # None: izoa if the study runs it, else its first method
     description: str = ""
     budgets: dict[str, int] = field(default_factory=dict)
     options: dict[str, dict[str, Any]] = field(default_factory=dict)
@@ -226,7 +226,7 @@ def from_dict(data: dict[str, Any], *, name: str, source: str = "") -> Study:
         budget=_int(data["budget"], where, "budget", minimum=1),
         seed=_int(data.get("seed", DEFAULT_SEED), where, "seed", minimum=0),
         pop_size=_int(data.get("pop_size", DEFAULT_POP), where, "pop_size", minimum=1),
-        reference=str(data.get("reference", DEFAULT_REFERENCE)),
+        reference=(None if data.get("reference") is None else str(data["reference"])),
         description=str(data.get("description", "")),
         budgets={str(k): _int(v, where, f"budgets.{k}", minimum=1)
                  for k, v in _table(data.get("budgets", {}), where, "budgets").items()},
@@ -327,14 +327,14 @@ def check(study: Study, *, problem_names: list[str]) -> Study:
                 f"(pop_size = {study.pop_size}); a budget must be at least one population"
             )
     reference = study.reference
-    if reference not in study.methods:
-        if reference != DEFAULT_REFERENCE:
-            raise StudyError(
-                f"{where}: field 'reference' is {reference!r}, not one of the study's methods: "
-                f"{', '.join(study.methods)}"
-            )
-        study = replace(study, reference=study.methods[0])
-    return study
+    if reference is None:  # not given: the default, if the study runs it
+        reference = DEFAULT_REFERENCE if DEFAULT_REFERENCE in study.methods else study.methods[0]
+    elif reference not in study.methods:  # given: it must be run
+        raise StudyError(
+            f"{where}: field 'reference' is {reference!r}, not one of the study's methods: "
+            f"{', '.join(study.methods)}"
+        )
+    return replace(study, reference=reference)
 
 
 def _method_name(method: Any) -> Any:

@@ -131,6 +131,9 @@ bounds = [[-1.0, 1.0], [-1.0, 1.0]]
     (SMALL + "budjet = 3\n", [], ["budjet", "valid fields", "budget"]),
     (SMALL + "[options.pso]\nno_such_option = 1\n", [], ["options.pso", "no_such_option"]),
     (SMALL + 'reference = "gwo"\n', [], ["reference", "gwo", "izoa"]),
+    # izoa named as the reference but not run: refused, not silently replaced
+    (SMALL.replace('"izoa", ', "") + 'reference = "izoa"\n', [], ["reference", "'izoa'",
+                                                                  "pso, random"]),
     (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="no_such_module_x:f"), [],
      ["problem 'mine'", "function", "no_such_module_x", "cannot be imported"]),
     (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:no_such_name"), [],
@@ -213,6 +216,12 @@ def test_ctrl_c_says_how_many_runs_are_stored_and_how_to_resume(tmp_path, capsys
     monkeypatch.setattr(worker, "execute", real)
     assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
     assert "(5 already stored, 13 run now" in capsys.readouterr().out
+
+
+def test_without_a_reference_field_the_reference_is_izoa_or_the_first_method(tmp_path):
+    assert study.load(str(write_study(tmp_path, "r1", SMALL))).reference == "izoa"
+    no_izoa = SMALL.replace('"izoa", ', "")
+    assert study.load(str(write_study(tmp_path, "r2", no_izoa))).reference == "pso"
 
 
 def test_method_names_are_case_insensitive_and_stored_canonically(tmp_path):
