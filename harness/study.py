@@ -8,7 +8,8 @@ path. Its fields::
     runs = 30                   # independent runs per problem x method
     budget = 18030              # objective evaluations per run, the same for every method
     pop_size = 30               # population of the metaheuristics
-    reference = "izoa"          # the method every other is tested against (default izoa)
+    reference = "izoa"          # the method every other is tested against (default: izoa if
+                                # run, else the first method; a named one must be run)
     methods = ["izoa", "zoa", "pso", "gwo", "woa", "random"]
     problems = ["F1", "F2", "exo"]
 
