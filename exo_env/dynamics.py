@@ -402,13 +402,14 @@ def derivative_lanes(x, p, ref, active, dx, n):
 @njit(cache=True, error_model="numpy")
 def _sample_lanes(x, dx, p, acc, n):
     """Add the state at the start of the step (its derivative dx, with the outputs) of lanes
-    0..n−1 to their metrics ``acc`` (field-major)."""
+    0..n−1 to their metrics ``acc`` (field-major). The lanes are the inner loop (LLVM vectorises
+    only innermost loops: with the joints inside, this ran scalar)."""
     L = LANES
-    for i in range(n):
-        dt = p[DT * L + i]
-        window = dt / p[RATE_WIN * L + i]
-        rho_e, rho_t = p[RHO_E * L + i], p[RHO_T * L + i]
-        for j in range(2):
+    for j in range(2):
+        for i in range(n):
+            dt = p[DT * L + i]
+            window = dt / p[RATE_WIN * L + i]
+            rho_e, rho_t = p[RHO_E * L + i], p[RHO_T * L + i]
             rate = dx[(X_TF + j) * L + i]  # the sensor's filtered torque rate (N·m/s)
             ms = acc[(M_RATE + j) * L + i]
             ms += window * (rate * rate - ms)
