@@ -122,7 +122,7 @@ def _fail(message: str) -> int:
 def _run(args: argparse.Namespace) -> int:
     from harness import study as study_mod
     from harness.runner import Refused, run_study
-    from harness.store import Store, StoreError
+    from harness.store import Store, StoreError, key_of
 
     executor = args.executor
     if args.scheduler:
@@ -146,7 +146,7 @@ def _run(args: argparse.Namespace) -> int:
     except (Refused, StoreError) as exc:
         return _fail(str(exc))
     except KeyboardInterrupt:  # every finished run is in the store already
-        planned = {(t["problem"]["name"], t["method"], t["run"]) for t in study.tasks()}
+        planned = set(map(key_of, study.tasks()))
         done = sum(key in planned and rec.get("status") == "ok"
                    for key, rec in Store(out).load().items())
         again = "the same command without --fresh" if args.fresh else "the same command"

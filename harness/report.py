@@ -45,12 +45,12 @@ def build(folder: str | Path, map_async=None) -> Path:
     folder = Path(folder)
     runs, curves = read_runs(folder)
     settings = Store(folder).read_settings()
+    outside = outside_selection(folder)
     if runs.empty:
-        others = outside_selection(folder)
         raise ReportError(
-            f"{str(folder)!r} holds no runs yet" if not others else
-            f"{str(folder)!r}: none of its {others} stored runs belongs to the selection of its "
-            "last run (study.json); run that selection, or the wider one again")
+            f"{str(folder)!r} holds no runs yet" if not outside else
+            f"{str(folder)!r}: none of its {outside} stored runs belongs to the selection of "
+            "its last run (study.json); run that selection, or the wider one again")
     _check_equal_budgets(runs)
     methods = _ordered(settings.get("methods", []), runs["method"])
     problems = _ordered([p["name"] for p in settings.get("problems", [])], runs["problem"])
@@ -106,7 +106,7 @@ def build(folder: str | Path, map_async=None) -> Path:
 
     text = _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, wtl, fried,
                      board, reference, methods, problems, convergence, boxes, cd, table2, basis,
-                     curve_of, outside=outside_selection(folder))
+                     curve_of, outside=outside)
     atomic_write_text(folder / "report.md", text)
     return folder / "report.md"
 

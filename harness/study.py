@@ -344,21 +344,19 @@ def _method_name(method: Any) -> Any:
     are left as they are (for the check to name them)."""
     if not isinstance(method, str):
         return method
-    canonical = {name.lower(): name for name in methods_mod.available()}
-    return canonical.get(method.lower(), method)
+    return {name.lower(): name for name in methods_mod.available()}.get(method.lower(), method)
 
 
 def _canonical_method_names(study: Study) -> Study:
-    name_of = _method_name
     spelled: dict[Any, Any] = {}
     for method in study.options:
-        first = spelled.setdefault(name_of(method), method)
+        first = spelled.setdefault(_method_name(method), method)
         if first != method:
             raise StudyError(f"study {study.name!r}: fields 'options.{first}' and "
                              f"'options.{method}' are the same method; keep one")
-    return replace(study, methods=tuple(name_of(m) for m in study.methods),
-                   options={name_of(m): opts for m, opts in study.options.items()},
-                   reference=name_of(study.reference))
+    return replace(study, methods=tuple(map(_method_name, study.methods)),
+                   options={_method_name(m): opts for m, opts in study.options.items()},
+                   reference=_method_name(study.reference))
 
 
 def _int(value: Any, where: str, name: str, *, minimum: int) -> int:

@@ -802,7 +802,7 @@ def test_fresh_interrupted_while_rewriting_the_log_keeps_the_old_log(tmp_path, m
     assert (out / "runs.jsonl").read_bytes() == before
 
 
-def test_a_failed_run_does_not_stop_a_changed_configuration(tmp_path, monkeypatch):
+def test_a_failed_run_does_not_stop_a_changed_configuration(tmp_path, monkeypatch, capsys):
     (tmp_path / "scalar_objective.py").write_text(textwrap.dedent("""
         import numpy as np
 
@@ -810,24 +810,19 @@ def test_a_failed_run_does_not_stop_a_changed_configuration(tmp_path, monkeypatc
             return float((np.asarray(x) ** 2).sum())
     """))
     monkeypatch.syspath_prepend(str(tmp_path))
-    text = """
-        runs = 2
-        budget = 300
-        methods = ["izoa"]
-        problems = ["mine"]
-        [problem.mine]
-        kind = "python"
-        function = "scalar_objective:sphere"
-        bounds = [[-1.0, 1.0], [-1.0, 1.0]]
-    """
+    text = SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="scalar_objective:sphere")
     out = tmp_path / "out"
     assert run_cli(str(write_study(tmp_path, "v", text)), "--executor", "serial",
                    "--out", str(out)) == 1  # the default, vectorized = true, is wrong for it
-    error = pd.read_csv(out / "runs.csv", keep_default_na=False)["error"][0]
-    assert "vectorized = false" in error  # the error says how to fix it
-    fixed = text.replace('bounds = ', 'vectorized = false\n        bounds = ')
+    runs = pd.read_csv(out / "runs.csv", keep_default_na=False)
+    mine = runs[runs["problem"] == "mine"]
+    assert (mine["status"] == "failed").all() and (runs["status"] == "ok").sum() == 9
+    assert mine["error"].str.contains("set vectorized = false").all()  # how to fix it
+    capsys.readouterr()
+    fixed = text + "vectorized = false\n"  # (into [problem.mine], the last table)
     assert run_cli(str(write_study(tmp_path, "v", fixed)), "--executor", "serial",
                    "--out", str(out)) == 0
+    assert "(9 already stored, 9 run now, 0 failed)" in capsys.readouterr().out
     assert (pd.read_csv(out / "runs.csv")["status"] == "ok").all()
 
 
