@@ -906,9 +906,10 @@ def _set_actions_range(actions, status, log_lo, log_span, action, adm, lo, hi):
         if status[i] == RUNNING:
             for j in range(d):
                 action[i, j] = min(max(actions[i, j], -1.0), 1.0)
-        for j in range(6):  # d = 3: the same parameters at both joints
-            c = j % d
-            adm[i, j] = _param_of_action(action[i, c], log_lo[c], log_span[c])
+        for j in range(d):
+            adm[i, j] = _param_of_action(action[i, j], log_lo[j], log_span[j])
+        for j in range(d, 6):  # d = 3: the same parameters at both joints (one exp each)
+            adm[i, j] = adm[i, j - d]
 
 
 @njit(cache=True)
