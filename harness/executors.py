@@ -30,6 +30,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import socket
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
@@ -41,6 +42,9 @@ from harness import worker
 
 EXECUTORS = ("serial", "process", "dask")
 MAX_ATTEMPTS = 3
+#: Seconds to wait for a TCP answer from a ``--scheduler`` before giving up (distributed's own
+#: connect timeout, 30 s by default, is meant for busy schedulers, not for a wrong address).
+PROBE_TIMEOUT = 5.0
 
 Collect = Callable[[], list[Any]]
 
@@ -208,6 +212,27 @@ class ProcessExecutor(_Executor):
         return collect
 
 
+def _probe(address: str) -> None:
+    """Fail fast if nothing answers at a ``tcp://host:port`` (or ``host:port``) scheduler
+    address: a refused connection raises at once and a silent host after PROBE_TIMEOUT.
+    Other schemes (tls://, ucx://, ...) are left to distributed."""
+    scheme, sep, rest = address.partition("://")
+    if not sep:
+        scheme, rest = "tcp", address
+    if scheme != "tcp":
+        return
+    host, colon, port = rest.rstrip("/").rpartition(":")
+    if not colon or not port.isdigit():
+        raise ValueError(f"expected tcp://host:port, got {address!r}")
+    host = host.strip("[]")  # (an IPv6 literal)
+    try:
+        socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT).close()
+    except TimeoutError:
+        raise TimeoutError(f"no answer from {host}:{port} within {PROBE_TIMEOUT:g} s") from None
+    except ConnectionRefusedError:
+        raise ConnectionRefusedError(f"nothing is listening at {host}:{port}") from None
+
+
 class DaskExecutor(_Executor):
     """A Dask cluster: an existing one at ``scheduler``, or a LocalCluster on loopback."""
 
@@ -222,9 +247,14 @@ class DaskExecutor(_Executor):
     def start(self) -> None:
         if self.scheduler:  # (a LocalCluster starts when the first runs go out)
             try:
+                _probe(self.scheduler)
                 self._connect()
-            except (OSError, TimeoutError, ValueError, TypeError) as exc:  # (ValueError: a
-                # malformed address, e.g. without its port)
+            except MemoryError:  # distributed read a length prefix out of another protocol
+                raise ExecutorUnavailable(
+                    f"the service at {self.scheduler!r} (--scheduler) does not speak Dask's "
+                    f"protocol: is it the scheduler's port (usually 8786; the dashboard is "
+                    f"8787)?") from None
+            except Exception as exc:  # any failure to connect: say which
                 raise ExecutorUnavailable(
                     f"cannot reach the Dask scheduler at {self.scheduler!r} (--scheduler): "
                     f"{type(exc).__name__}: {exc}") from None

@@ -7,12 +7,15 @@ seed's benchmark functions (cheap); the exoskeleton task appears with a budget o
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import textwrap
+import threading
 import time
 import zlib
 from pathlib import Path
@@ -186,11 +189,53 @@ def test_an_unusable_folder_style_or_scheduler_is_refused_before_any_run(
     assert "plot style 'no-such-style'" in capsys.readouterr().err
     monkeypatch.delenv("HARNESS_PLOT_STYLE")
 
+    # a closed port is refused by the probe, before distributed's 30 s of retries (the test
+    # would otherwise wait the 1 s set here)
     with dask.config.set({"distributed.comm.timeouts.connect": "1s"}):
         assert run_cli(str(path), "--scheduler", "tcp://127.0.0.1:1", "--out", str(out)) == 2
     err = capsys.readouterr().err
     assert "cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'" in err
+    assert "nothing is listening at 127.0.0.1:1" in err
     assert "Traceback" not in err and not out.exists()  # nothing written, nothing run
+
+    with _http_server() as port:  # e.g. the dashboard's port given for the scheduler's
+        assert run_cli(str(path), "--scheduler", f"127.0.0.1:{port}", "--out", str(out)) == 2
+    err = capsys.readouterr().err
+    assert "does not speak Dask's protocol" in err and "8786" in err
+    assert "Traceback" not in err and not out.exists()
+
+
+def test_a_silent_scheduler_address_is_given_up_after_the_probe_timeout(monkeypatch):
+    def silent(address, timeout):
+        assert timeout == executors.PROBE_TIMEOUT
+        raise TimeoutError("timed out")
+
+    monkeypatch.setattr(executors.socket, "create_connection", silent)
+    with pytest.raises(executors.ExecutorUnavailable, match=r"no answer from 10\.1\.2\.3:8786 "
+                       r"within 5 s"):
+        executors.make("dask", scheduler="tcp://10.1.2.3:8786").start()
+
+
+@contextlib.contextmanager
+def _http_server():
+    """A TCP server on a free loopback port that answers anything with an HTTP error."""
+    server = socket.create_server(("127.0.0.1", 0))
+    server.settimeout(10)
+
+    def serve():
+        with contextlib.suppress(OSError):
+            while True:
+                conn, _ = server.accept()
+                with conn:
+                    conn.sendall(b"HTTP/1.1 400 Bad Request\r\ncontent-length: 0\r\n\r\n")
+
+    thread = threading.Thread(target=serve, daemon=True)
+    thread.start()
+    try:
+        yield server.getsockname()[1]
+    finally:
+        server.close()
+        thread.join(5)
 
 
 def test_ctrl_c_says_how_many_runs_are_stored_and_how_to_resume(tmp_path, capsys, monkeypatch):
