@@ -28,9 +28,12 @@ workers fail, the items are done here too, so a dying pool costs time, never the
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing
 import os
+import signal
 import socket
+import threading
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
@@ -212,6 +215,19 @@ class ProcessExecutor(_Executor):
         return collect
 
 
+@contextlib.contextmanager
+def _sigint_ignored():
+    """SIGINT ignored while the block runs (in the main thread only: elsewhere it can't be)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
 def _probe(address: str) -> None:
     """Fail fast if nothing answers at a ``tcp://host:port`` (or ``host:port``) scheduler
     address: a refused connection raises at once and a silent host after PROBE_TIMEOUT.
@@ -266,10 +282,14 @@ class DaskExecutor(_Executor):
             if self.scheduler:
                 self._client = Client(self.scheduler)
             else:
-                self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
-                                             processes=True, host="127.0.0.1",
-                                             dashboard_address=":0",
-                                             env={"NUMBA_NUM_THREADS": "1"})
+                # The worker processes are started with Ctrl-C ignored (they inherit it): the
+                # terminal sends SIGINT to them too, and each would print a traceback; this
+                # process stops them itself when the runner is interrupted.
+                with _sigint_ignored():
+                    self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
+                                                 processes=True, host="127.0.0.1",
+                                                 dashboard_address=":0",
+                                                 env={"NUMBA_NUM_THREADS": "1"})
                 self._client = Client(self._cluster)
         return self._client
 

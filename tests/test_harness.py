@@ -700,6 +700,31 @@ def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path):
     assert len({(r["method"], r["run"]) for r in records}) == total
 
 
+def test_ctrl_c_of_a_local_dask_run_prints_one_message_and_no_worker_traceback(tmp_path):
+    """The terminal sends SIGINT to the whole process group, the LocalCluster's worker
+    processes included: they ignore it, and this process stops them."""
+    path = write_study(tmp_path, "ctrl_c", KILL_STUDY)
+    out = tmp_path / "out"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "harness", "run", str(path), "--executor", "dask",
+         "--workers", "1", "--out", str(out), "--no-progress"],
+        cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        start_new_session=True)
+    log = out / "runs.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and proc.poll() is None:
+        if log.exists() and log.read_bytes().count(b"\n") >= 2:
+            break
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal does
+    _, err = proc.communicate(timeout=120)
+    finished = log.read_bytes().count(b"\n")
+    assert proc.returncode == 130, err
+    assert 0 < finished < 40, "the interrupt did not land mid-study"
+    assert f"interrupted: {finished} of the 40 runs are stored" in err
+    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+
+
 def test_changed_configuration_is_refused_unless_fresh(tmp_path, capsys):
     path = write_study(tmp_path, "c", SMALL)
     out = tmp_path / "out"
