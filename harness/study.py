@@ -257,20 +257,29 @@ def override(study: Study, *, methods: list[str] | None = None,
     """
     where = f"study {study.name!r}"
     changes: dict[str, Any] = {}
+    flags = []  # what the report's description says of this run
     if methods:
         methods = [_method_name(m) for m in methods]
         if study.reference in study.methods and study.reference not in methods:
             methods.insert(0, study.reference)
         changes["methods"] = tuple(methods)
+        flags.append(f"--methods {','.join(methods)}")
     if problems:
         changes["budgets"] = {k: v for k, v in study.budgets.items() if k in problems}
+        flags.append(f"--problems {','.join(problems)}")
     if runs is not None:
         changes["runs"] = _int(runs, where, "--runs", minimum=1)
+        flags.append(f"--runs {changes['runs']}")
     if budget is not None:
         changes["budget"] = _int(budget, where, "--budget", minimum=1)
         changes["budgets"] = {}
+        flags.append(f"--budget {changes['budget']}")
     if seed is not None:
         changes["seed"] = _int(seed, where, "--seed", minimum=0)
+        flags.append(f"--seed {changes['seed']}")
+    if flags:  # (not part of any run's configuration: stored runs are still reused)
+        changes["description"] = " ".join(filter(None, [
+            study.description, f"This run changes the study file with {' '.join(flags)}."]))
     names = problems or [p.name for p in study.problems]
     return check(replace(study, **changes), problem_names=names)
 

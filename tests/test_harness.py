@@ -283,6 +283,19 @@ def test_method_names_are_case_insensitive_and_stored_canonically(tmp_path):
         study.override(lower, methods=["pso", "PSO"])
 
 
+def test_a_run_with_flags_says_so_in_the_description_and_reuses_the_stored_runs(tmp_path):
+    base = study.load(str(write_study(tmp_path, "d", SMALL)))
+    assert study.override(base).description == "small"
+    subset = study.override(base, methods=["pso"], problems=["F1"], runs=2)
+    assert subset.description == ("small This run changes the study file with "
+                                  "--methods izoa,pso --problems F1 --runs 2.")
+    same = {t["config_hash"] for t in base.tasks()}
+    assert {t["config_hash"] for t in subset.tasks()} <= same  # (stored runs still match)
+    out = tmp_path / "out"
+    runner.run_study(subset, out, executor="serial", progress=False)
+    assert "--methods izoa,pso --problems F1 --runs 2." in (out / "report.md").read_text()
+
+
 def test_a_module_that_fails_at_import_is_refused_when_the_study_is_checked(
         tmp_path, capsys, monkeypatch):
     (tmp_path / "broken_objective.py").write_text("raise RuntimeError('no licence server')\n")
