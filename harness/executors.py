@@ -28,7 +28,9 @@ workers fail, the items are done here too, so a dying pool costs time, never the
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
+import logging
 import multiprocessing
 import os
 import signal
@@ -37,7 +39,13 @@ import threading
 import uuid
 from collections import deque
 from collections.abc import Callable, Iterable, Iterator
-from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
+from concurrent.futures import (
+    FIRST_COMPLETED,
+    Future,
+    ProcessPoolExecutor,
+    ThreadPoolExecutor,
+    wait,
+)
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -229,24 +237,42 @@ def _sigint_ignored():
 
 
 def _probe(address: str) -> None:
-    """Fail fast if nothing answers at a ``tcp://host:port`` (or ``host:port``) scheduler
-    address: a refused connection raises at once and a silent host after PROBE_TIMEOUT.
-    Other schemes (tls://, ucx://, ...) are left to distributed."""
-    scheme, sep, rest = address.partition("://")
-    if not sep:
-        scheme, rest = "tcp", address
-    if scheme != "tcp":
-        return
-    host, colon, port = rest.rstrip("/").rpartition(":")
-    if not colon or not port.isdigit():
-        raise ValueError(f"expected tcp://host:port, got {address!r}")
-    host = host.strip("[]")  # (an IPv6 literal)
-    try:
-        socket.create_connection((host, int(port)), timeout=PROBE_TIMEOUT).close()
-    except TimeoutError:
-        raise TimeoutError(f"no answer from {host}:{port} within {PROBE_TIMEOUT:g} s") from None
-    except ConnectionRefusedError:
-        raise ConnectionRefusedError(f"nothing is listening at {host}:{port}") from None
+    """Fail fast where a scheduler address is wrong, instead of distributed's 30 s of connect
+    retries: a closed TCP port is refused at once, a host that does not answer is given up
+    after PROBE_TIMEOUT, and so is a service that does not complete Dask's handshake (the
+    dashboard's port, say). The address is read as distributed reads it."""
+    from distributed.comm import connect
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    scheme, location = parse_address(address)
+    if scheme == "tcp":
+        host, port = parse_host_port(location)
+        try:
+            socket.create_connection((host, port), timeout=PROBE_TIMEOUT).close()
+        except TimeoutError:
+            raise TimeoutError(f"no answer from {location} within {PROBE_TIMEOUT:g} s") from None
+        except ConnectionRefusedError:
+            raise ConnectionRefusedError(f"nothing is listening at {location}") from None
+
+    async def handshake():
+        comm = await asyncio.wait_for(connect(address), PROBE_TIMEOUT)
+        await comm.close()
+
+    # (in a thread of its own: the caller may be running an event loop, e.g. Jupyter's)
+    with ThreadPoolExecutor(1) as thread:
+        try:
+            thread.submit(asyncio.run, handshake()).result()
+        except TimeoutError:
+            raise TimeoutError(
+                f"no Dask handshake within {PROBE_TIMEOUT:g} s: is it the scheduler's port "
+                f"(usually 8786; the dashboard is 8787)?") from None
+
+
+def dask_setup(worker) -> None:
+    """Preloaded into the LocalCluster's worker processes (restarted ones included): they
+    ignore Ctrl-C. The terminal sends SIGINT to the whole process group, and each worker would
+    print a traceback; the runner stops them itself when it is interrupted."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 class DaskExecutor(_Executor):
@@ -261,6 +287,12 @@ class DaskExecutor(_Executor):
         self._cluster = None
 
     def start(self) -> None:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            raise ExecutorUnavailable(
+                "--executor dask needs Dask's distributed package: pip install "
+                "'exo-admittance-toolkit[dask]'") from None
         if self.scheduler:  # (a LocalCluster starts when the first runs go out)
             try:
                 _probe(self.scheduler)
@@ -282,14 +314,18 @@ class DaskExecutor(_Executor):
             if self.scheduler:
                 self._client = Client(self.scheduler)
             else:
-                # The worker processes are started with Ctrl-C ignored (they inherit it): the
-                # terminal sends SIGINT to them too, and each would print a traceback; this
-                # process stops them itself when the runner is interrupted.
+                # Ctrl-C: the workers ignore it (dask_setup); they are also started with it
+                # ignored, which they inherit, for the moment before the preload runs. (A
+                # Ctrl-C in the second or so this takes is lost.) Distributed's warnings (a
+                # worker restarted, tasks cancelled at the end) are not shown: the runner
+                # re-runs or records what they are about.
                 with _sigint_ignored():
                     self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                                  processes=True, host="127.0.0.1",
                                                  dashboard_address=":0",
-                                                 env={"NUMBA_NUM_THREADS": "1"})
+                                                 env={"NUMBA_NUM_THREADS": "1"},
+                                                 preload=[__name__],
+                                                 silence_logs=logging.ERROR)
                 self._client = Client(self._cluster)
         return self._client
 

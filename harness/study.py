@@ -257,31 +257,46 @@ def override(study: Study, *, methods: list[str] | None = None,
     """
     where = f"study {study.name!r}"
     changes: dict[str, Any] = {}
-    flags = []  # what the report's description says of this run
     if methods:
         methods = [_method_name(m) for m in methods]
         if study.reference in study.methods and study.reference not in methods:
             methods.insert(0, study.reference)
         changes["methods"] = tuple(methods)
-        flags.append(f"--methods {','.join(methods)}")
     if problems:
         changes["budgets"] = {k: v for k, v in study.budgets.items() if k in problems}
-        flags.append(f"--problems {','.join(problems)}")
     if runs is not None:
         changes["runs"] = _int(runs, where, "--runs", minimum=1)
-        flags.append(f"--runs {changes['runs']}")
     if budget is not None:
         changes["budget"] = _int(budget, where, "--budget", minimum=1)
         changes["budgets"] = {}
-        flags.append(f"--budget {changes['budget']}")
     if seed is not None:
         changes["seed"] = _int(seed, where, "--seed", minimum=0)
-        flags.append(f"--seed {changes['seed']}")
-    if flags:  # (not part of any run's configuration: stored runs are still reused)
-        changes["description"] = " ".join(filter(None, [
-            study.description, f"This run changes the study file with {' '.join(flags)}."]))
     names = problems or [p.name for p in study.problems]
-    return check(replace(study, **changes), problem_names=names)
+    flagged = check(replace(study, **changes), problem_names=names)
+    return replace(flagged, description=_described(study, flagged))
+
+
+def _described(study: Study, flagged: Study) -> str:
+    """The study's description, and a sentence on what the flags changed, if anything. (It is
+    not part of any run's configuration: the stored runs are reused all the same.)"""
+    changed = []
+    if flagged.methods != study.methods:
+        changed.append(f"methods {', '.join(flagged.methods)}")
+    if [p.name for p in flagged.problems] != [p.name for p in study.problems]:
+        changed.append(f"problems {', '.join(p.name for p in flagged.problems)}")
+    if flagged.runs != study.runs:
+        changed.append(f"{flagged.runs} runs")
+    if any(flagged.budget_for(p.name) != study.budget_for(p.name) for p in flagged.problems):
+        changed.append(f"budget {flagged.budget}")  # (only --budget changes one: all of them)
+    if flagged.seed != study.seed:
+        changed.append(f"seed {flagged.seed}")
+    if not changed:
+        return study.description
+    text = study.description.strip()
+    if text and not text.endswith((".", "!", "?")):
+        text += "."
+    return " ".join(filter(None, [text, f"This run differs from the study file: "
+                                        f"{'; '.join(changed)}."]))
 
 
 def check(study: Study, *, problem_names: list[str]) -> Study:

@@ -198,11 +198,18 @@ def test_an_unusable_folder_style_or_scheduler_is_refused_before_any_run(
     assert "nothing is listening at 127.0.0.1:1" in err
     assert "Traceback" not in err and not out.exists()  # nothing written, nothing run
 
-    with _http_server() as port:  # e.g. the dashboard's port given for the scheduler's
-        assert run_cli(str(path), "--scheduler", f"127.0.0.1:{port}", "--out", str(out)) == 2
-    err = capsys.readouterr().err
-    assert "does not speak Dask's protocol" in err and "8786" in err
-    assert "Traceback" not in err and not out.exists()
+    # another service on the port: one that speaks first (it answered distributed's handshake
+    # with bytes read as a 3 EiB length), and one that waits for an HTTP request, as the
+    # dashboard's web server does (distributed waited for its handshake forever)
+    monkeypatch.setattr(executors, "PROBE_TIMEOUT", 0.5)
+    for eager, words in ((True, "does not speak Dask's protocol"),
+                         (False, "no Dask handshake within 0.5 s")):
+        with _http_server(eager) as port:
+            assert run_cli(str(path), "--scheduler", f"127.0.0.1:{port}", "--out",
+                           str(out)) == 2
+        err = capsys.readouterr().err
+        assert words in err and "8786" in err and "8787" in err, err
+        assert "Traceback" not in err and not out.exists()
 
 
 def test_a_silent_scheduler_address_is_given_up_after_the_probe_timeout(monkeypatch):
@@ -216,24 +223,43 @@ def test_a_silent_scheduler_address_is_given_up_after_the_probe_timeout(monkeypa
         executors.make("dask", scheduler="tcp://10.1.2.3:8786").start()
 
 
+def test_the_dask_executor_without_distributed_says_what_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)  # (import distributed fails)
+    with pytest.raises(executors.ExecutorUnavailable, match=r"pip install "
+                       r"'exo-admittance-toolkit\[dask\]'"):
+        executors.make("dask").start()
+
+
 @contextlib.contextmanager
-def _http_server():
-    """A TCP server on a free loopback port that answers anything with an HTTP error."""
+def _http_server(eager: bool):
+    """An HTTP-ish server on a free loopback port that answers with an error: at once when
+    ``eager``, else only once a request's blank line has arrived (as a web server does)."""
     server = socket.create_server(("127.0.0.1", 0))
-    server.settimeout(10)
+
+    def answer(conn):
+        request = b""
+        while not eager and b"\r\n\r\n" not in request:
+            chunk = conn.recv(1024)
+            if not chunk:
+                return
+            request += chunk
+        conn.sendall(b"HTTP/1.1 400 Bad Request\r\ncontent-length: 0\r\n\r\n")
 
     def serve():
-        with contextlib.suppress(OSError):
-            while True:
+        while True:
+            try:
                 conn, _ = server.accept()
-                with conn:
-                    conn.sendall(b"HTTP/1.1 400 Bad Request\r\ncontent-length: 0\r\n\r\n")
+            except OSError:  # shut down
+                return
+            with conn, contextlib.suppress(OSError):
+                answer(conn)
 
     thread = threading.Thread(target=serve, daemon=True)
     thread.start()
     try:
         yield server.getsockname()[1]
     finally:
+        server.shutdown(socket.SHUT_RDWR)  # (wakes the accept; close alone does not)
         server.close()
         thread.join(5)
 
@@ -286,14 +312,19 @@ def test_method_names_are_case_insensitive_and_stored_canonically(tmp_path):
 def test_a_run_with_flags_says_so_in_the_description_and_reuses_the_stored_runs(tmp_path):
     base = study.load(str(write_study(tmp_path, "d", SMALL)))
     assert study.override(base).description == "small"
+    assert study.override(base, methods=["izoa", "pso", "random"], problems=["F1", "F8"],
+                          runs=3, budget=300, seed=7).description == "small"  # (no change)
     subset = study.override(base, methods=["pso"], problems=["F1"], runs=2)
-    assert subset.description == ("small This run changes the study file with "
-                                  "--methods izoa,pso --problems F1 --runs 2.")
-    same = {t["config_hash"] for t in base.tasks()}
-    assert {t["config_hash"] for t in subset.tasks()} <= same  # (stored runs still match)
+    assert subset.description == ("small. This run differs from the study file: methods izoa, "
+                                  "pso; problems F1; 2 runs.")
+    assert study.override(base, budget=330, seed=8).description.endswith(
+        "differs from the study file: budget 330; seed 8.")
     out = tmp_path / "out"
-    runner.run_study(subset, out, executor="serial", progress=False)
-    assert "--methods izoa,pso --problems F1 --runs 2." in (out / "report.md").read_text()
+    runner.run_study(base, out, executor="serial", progress=False)
+    outcome = runner.run_study(subset, out, executor="serial", progress=False)
+    assert outcome.executed == 0  # every run of the subset was stored by the whole study
+    assert "differs from the study file: methods izoa, pso" in (out / "report.md").read_text()
+    assert json.loads((out / "study.json").read_text())["description"] == subset.description
 
 
 def test_a_module_that_fails_at_import_is_refused_when_the_study_is_checked(
@@ -715,27 +746,61 @@ def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path):
 
 def test_ctrl_c_of_a_local_dask_run_prints_one_message_and_no_worker_traceback(tmp_path):
     """The terminal sends SIGINT to the whole process group, the LocalCluster's worker
-    processes included: they ignore it, and this process stops them."""
+    processes included: they ignore it (restarted ones too), and this process stops them."""
     path = write_study(tmp_path, "ctrl_c", KILL_STUDY)
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "harness", "run", str(path), "--executor", "dask",
-         "--workers", "1", "--out", str(out), "--no-progress"],
+         "--workers", "2", "--out", str(out), "--no-progress"],
         cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
         start_new_session=True)
     log = out / "runs.jsonl"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and proc.poll() is None:
-        if log.exists() and log.read_bytes().count(b"\n") >= 2:
-            break
-        time.sleep(0.01)
+
+    def wait_for(condition):
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None and not condition():
+            time.sleep(0.01)
+        assert proc.poll() is None, f"the study ended first: {proc.communicate()[1]}"
+
+    def stored():
+        return log.read_bytes().count(b"\n") if log.exists() else 0
+
+    wait_for(lambda: stored() >= 2)
+    first = _dask_workers(proc.pid)
+    os.kill(first[0], signal.SIGKILL)  # its nanny starts another one
+    wait_for(lambda: len(set(_dask_workers(proc.pid)) - set(first)) == 1
+             and all(_ignores_sigint(pid) for pid in _dask_workers(proc.pid)))
+    now = stored()
+    wait_for(lambda: stored() > now)
     os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal does
     _, err = proc.communicate(timeout=120)
-    finished = log.read_bytes().count(b"\n")
+    finished = stored()
     assert proc.returncode == 130, err
     assert 0 < finished < 40, "the interrupt did not land mid-study"
-    assert f"interrupted: {finished} of the 40 runs are stored" in err
-    assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
+    assert [line for line in err.splitlines() if line.strip()] == [
+        f"interrupted: {finished} of the 40 runs are stored in {out}; run the same command "
+        f"again to resume"]
+
+
+def _ignores_sigint(pid: int) -> bool:
+    """Whether process ``pid`` ignores SIGINT (bit 2 − 1 of its SigIgn mask), False if gone."""
+    with contextlib.suppress(OSError):
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("SigIgn:"):
+                return bool(int(line.split()[1], 16) >> (signal.SIGINT - 1) & 1)
+    return False
+
+
+def _dask_workers(parent: int) -> list[int]:
+    """The process ids of the Dask worker processes that ``parent`` spawned."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        with contextlib.suppress(OSError):
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+            cmdline = (stat.parent / "cmdline").read_bytes()
+            if int(fields[1]) == parent and b"spawn_main" in cmdline:
+                found.append(int(stat.parent.name))
+    return sorted(found)
 
 
 def test_changed_configuration_is_refused_unless_fresh(tmp_path, capsys):
