@@ -39,7 +39,7 @@ Figures (``--only`` takes the group names in brackets):
           processes at once against one alone; context for the all-core figures.
 
 ``--quick`` (about 30 s) shrinks batches, repeats and the study; its figures are a smoke test,
-not the measurement; the full bench takes about 1.5 minutes on 2 cores. Exit status: 0 every
+not the measurement; the full bench takes about 2 minutes on 2 cores. Exit status: 0 every
 target met, 1 a target missed or a figure could not be measured (the table says which), 2 a bad
 flag; with ``--quick``, a missed target (the table still marks it) does not make it 1.
 """
