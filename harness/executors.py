@@ -53,8 +53,9 @@ from harness import worker
 
 EXECUTORS = ("serial", "process", "dask")
 MAX_ATTEMPTS = 3
-#: Seconds to wait for a TCP answer from a ``--scheduler`` before giving up (distributed's own
-#: connect timeout, 30 s by default, is meant for busy schedulers, not for a wrong address).
+#: Seconds to wait for a ``--scheduler`` to answer, and then to complete Dask's handshake, before
+#: giving up (distributed's own connect timeout, 30 s by default, is meant for busy schedulers,
+#: not for a wrong address).
 PROBE_TIMEOUT = 5.0
 
 Collect = Callable[[], list[Any]]
