@@ -241,22 +241,27 @@ def _probe(address: str) -> None:
     """Fail fast where a scheduler address is wrong, instead of distributed's 30 s of connect
     retries: a closed TCP port is refused at once, a host that does not answer is given up
     after PROBE_TIMEOUT, and so is a service that does not complete Dask's handshake (the
-    dashboard's port, say). The address is read as distributed reads it."""
+    dashboard's port, say). The address is read as distributed reads it, and the handshake uses
+    the security settings of dask's configuration, as the client will; schemes other than tcp://
+    and tls:// (inproc://, ucx://) are left to distributed."""
     from distributed.comm import connect
     from distributed.comm.addressing import parse_address, parse_host_port
+    from distributed.security import Security
 
     scheme, location = parse_address(address)
-    if scheme == "tcp":
-        host, port = parse_host_port(location)
-        try:
-            socket.create_connection((host, port), timeout=PROBE_TIMEOUT).close()
-        except TimeoutError:
-            raise TimeoutError(f"no answer from {location} within {PROBE_TIMEOUT:g} s") from None
-        except ConnectionRefusedError:
-            raise ConnectionRefusedError(f"nothing is listening at {location}") from None
+    if scheme not in ("tcp", "tls"):
+        return
+    host, port = parse_host_port(location)
+    try:
+        socket.create_connection((host, port), timeout=PROBE_TIMEOUT).close()
+    except TimeoutError:
+        raise TimeoutError(f"no answer from {location} within {PROBE_TIMEOUT:g} s") from None
+    except ConnectionRefusedError:
+        raise ConnectionRefusedError(f"nothing is listening at {location}") from None
 
     async def handshake():
-        comm = await asyncio.wait_for(connect(address), PROBE_TIMEOUT)
+        comm = await asyncio.wait_for(
+            connect(address, **Security().get_connection_args("client")), PROBE_TIMEOUT)
         await comm.close()
 
     # (in a thread of its own: the caller may be running an event loop, e.g. Jupyter's)
