@@ -744,10 +744,13 @@ def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path):
     assert len({(r["method"], r["run"]) for r in records}) == total
 
 
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc (Linux)")
 def test_ctrl_c_of_a_local_dask_run_prints_one_message_and_no_worker_traceback(tmp_path):
     """The terminal sends SIGINT to the whole process group, the LocalCluster's worker
     processes included: they ignore it (restarted ones too), and this process stops them."""
-    path = write_study(tmp_path, "ctrl_c", KILL_STUDY)
+    assert "runs = 8" in KILL_STUDY
+    # 200 runs of ~0.05 s: the study must outlast a worker's restart
+    path = write_study(tmp_path, "ctrl_c", KILL_STUDY.replace("runs = 8", "runs = 40"))
     out = tmp_path / "out"
     proc = subprocess.Popen(
         [sys.executable, "-m", "harness", "run", str(path), "--executor", "dask",
@@ -776,9 +779,9 @@ def test_ctrl_c_of_a_local_dask_run_prints_one_message_and_no_worker_traceback(t
     _, err = proc.communicate(timeout=120)
     finished = stored()
     assert proc.returncode == 130, err
-    assert 0 < finished < 40, "the interrupt did not land mid-study"
+    assert 0 < finished < 200, "the interrupt did not land mid-study"
     assert [line for line in err.splitlines() if line.strip()] == [
-        f"interrupted: {finished} of the 40 runs are stored in {out}; run the same command "
+        f"interrupted: {finished} of the 200 runs are stored in {out}; run the same command "
         f"again to resume"]
 
 
