@@ -272,11 +272,16 @@ def check(spec: ProblemSpec) -> ProblemSpec:
     return spec
 
 
+def _function(path: str):
+    """The object ``package.module:name`` names."""
+    module_name, _, attr = path.partition(":")
+    return getattr(importlib.import_module(module_name), attr)
+
+
 def _check_importable(where: str, key: str, path: str) -> None:
     """Fail when the study is checked, not in every run, if ``path`` names no function here."""
-    module_name, _, attr = path.partition(":")
     try:
-        fn = getattr(importlib.import_module(module_name), attr)
+        fn = _function(path)
     except Exception as exc:  # ImportError, AttributeError, or the module's own error
         raise ProblemError(f"{where}: field {key!r} is {path!r}, which cannot be imported "
                            f"({type(exc).__name__}: {exc}); the module must be importable "
@@ -408,8 +413,7 @@ def _build_python(name: str, opts: dict[str, Any]) -> Problem:
 
 def _import_objective(path: str, vectorized: bool):
     """``package.module:name`` as a function of (n, d) arrays (row by row if not vectorized)."""
-    module_name, _, attr = path.partition(":")
-    fn = getattr(importlib.import_module(module_name), attr)
+    fn = _function(path)
     if vectorized:
         def evaluate_batch(X: np.ndarray) -> np.ndarray:
             y = np.asarray(fn(X), dtype=float).reshape(-1)
