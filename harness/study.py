@@ -205,7 +205,17 @@ def load(name_or_path: str = "default") -> Study:
         data = tomllib.loads(path.read_text())
     except tomllib.TOMLDecodeError as exc:
         raise StudyError(f"study file {str(path)!r} is not valid TOML: {exc}") from exc
-    return from_dict(data, name=path.stem, source=str(path))
+    return from_dict(data, name=path.stem, source=_source_name(path))
+
+
+def _source_name(path: Path) -> str:
+    """Where a study came from, as stored in ``study.json``: a shipped study by its place in
+    the toolkit (``harness/studies/default.toml``, the same in every checkout, so that a rerun
+    into a committed results folder does not change it), another file by the path given."""
+    resolved = path.resolve()
+    if resolved.parent == STUDIES_DIR.resolve():
+        return f"harness/studies/{resolved.name}"
+    return str(path)
 
 
 def from_dict(data: dict[str, Any], *, name: str, source: str = "") -> Study:
