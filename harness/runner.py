@@ -55,16 +55,47 @@ _COMPARED = ("problem", "method", "options", "resolved_options", "budget", "pop_
 
 
 def _differences(old: dict[str, Any], new: dict[str, Any]) -> str:
-    parts = []
+    """What differs between two run configurations: the fields of _COMPARED, and inside a
+    field that is a table (options, the problem's definition) only the entries that differ.
+    The run's own seed is left out where the study's seed differs (it follows from it)."""
+    parts: list[str] = []
     for name in _COMPARED:
-        if old.get(name) != new.get(name):
-            parts.append(f"{name}: stored {old.get(name)!r}, now {new.get(name)!r}")
+        if name == "seed" and old.get("study_seed") != new.get("study_seed"):
+            continue
+        _diff(name, old.get(name, _ABSENT), new.get(name, _ABSENT), parts)
     return "; ".join(parts) or "configuration hash differs"
+
+
+_ABSENT = object()
+
+
+def _diff(name: str, old: Any, new: Any, parts: list[str]) -> None:
+    if old == new:
+        return
+    if isinstance(old, dict) and isinstance(new, dict):
+        for key in sorted(set(old) | set(new), key=str):
+            _diff(f"{name}.{key}", old.get(key, _ABSENT), new.get(key, _ABSENT), parts)
+        return
+    shown = ["(none)" if v is _ABSENT else repr(v) for v in (old, new)]
+    parts.append(f"{name}: stored {shown[0]}, now {shown[1]}")
+
+
+def _run_list(runs: list[int]) -> str:
+    """"run 3", or "runs 0-29", or "runs 0-4, 7" for sorted run numbers."""
+    spans: list[list[int]] = []
+    for run in runs:
+        if spans and run == spans[-1][1] + 1:
+            spans[-1][1] = run
+        else:
+            spans.append([run, run])
+    text = ", ".join(f"{a}" if a == b else f"{a}-{b}" for a, b in spans)
+    return f"run {text}" if len(runs) == 1 else f"runs {text}"
 
 
 def check_compatible(tasks: list[dict[str, Any]], stored: dict) -> None:
     """Raise ConfigChanged if the plan contradicts what the folder already holds."""
     problems: list[str] = []
+    changed: dict[tuple[str, str, str], list[int]] = {}  # (problem, method, what) -> runs
     by_problem: dict[str, dict[str, Any]] = {}
     stored = {key: rec for key, rec in stored.items() if rec.get("status") == "ok"}
     for record in stored.values():  # (a failed run is run again: it constrains nothing)
@@ -73,8 +104,8 @@ def check_compatible(tasks: list[dict[str, Any]], stored: dict) -> None:
         name = task["problem"]["name"]
         old = stored.get(key_of(task))
         if old is not None and old.get("config_hash") != task["config_hash"]:
-            problems.append(f"{name}/{task['method']}/run {task['run']}: "
-                            + _differences(old.get("config", {}), task["config"]))
+            what = _differences(old.get("config", {}), task["config"])
+            changed.setdefault((name, task["method"], what), []).append(task["run"])
         other = by_problem.get(name)
         if other is not None:
             old_cfg, new_cfg = other.get("config", {}), task["config"]
@@ -84,6 +115,8 @@ def check_compatible(tasks: list[dict[str, Any]], stored: dict) -> None:
                         f"problem {name}: stored runs have {field_name} "
                         f"{old_cfg.get(field_name)!r}, now {new_cfg.get(field_name)!r} "
                         "(every method must get the same problem and budget)")
+    problems = [f"{name}/{method}/{_run_list(sorted(runs))}: {what}"
+                for (name, method, what), runs in changed.items()] + problems
     if problems:
         unique = list(dict.fromkeys(problems))
         shown = "\n  ".join(unique[:10])

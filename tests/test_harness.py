@@ -819,6 +819,13 @@ def test_changed_configuration_is_refused_unless_fresh(tmp_path, capsys):
     assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--budget", "330") == 2
     err = capsys.readouterr().err
     assert "budget: stored 300, now 330" in err and "--fresh" in err
+    # a changed option: the runs it touches in one line each, the entries that differ only
+    optioned = write_study(tmp_path, "c", SMALL + "[options.pso]\nw_end = 0.5\n")
+    assert run_cli(str(optioned), "--executor", "serial", "--out", str(out)) == 2
+    err = capsys.readouterr().err
+    assert "  F1/pso/runs 0-2: options.w_end: stored (none), now 0.5; resolved_options.w_end" in err
+    assert "F8/pso/runs 0-2" in err and "izoa" not in err and "w_start" not in err
+    path = write_study(tmp_path, "c", SMALL)
     assert run_cli(str(path), "--executor", "serial", "--out", str(out), "--seed", "8") == 2
     assert "seed" in capsys.readouterr().err
     # one method with another budget on a problem the others were run on: unfair, refused
