@@ -225,7 +225,7 @@ def machine(settings: Settings) -> dict[str, str]:
         "toolkit": provenance.version(),
         "git commit": provenance.git_commit() or "unknown",
         "date": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "mode": "quick (smoke test, not the measurement)" if settings.quick else "full",
+        "mode": "quick: a smoke test, not the measurement" if settings.quick else "full",
     }
 
 
@@ -754,7 +754,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     write_csv(out, bench.rows, info)
     print(table(bench.rows))
-    print(f"\n{info['mode']} bench: {info['bench wall time']} on {info['cpu']} "
+    kind = "quick" if settings.quick else "full"
+    print(f"\n{kind} bench: {info['bench wall time']} on {info['cpu']} "
           f"({settings.cores} cores, load {info['load average (1, 5, 15 min) at end']}); "
           f"written to {out}")
     # --quick is a smoke test: its figures are too small to judge a target, only its errors count

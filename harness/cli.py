@@ -63,8 +63,9 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("study", nargs="?", default=DEFAULT_STUDY,
                      help="a study in harness/studies (see `list`) or a path to a .toml file")
     run.add_argument("--methods", nargs="+", metavar="METHOD",
-                     help="only these methods (space- or comma-separated); the study's "
-                          "reference method is always kept")
+                     help="run these methods instead of the study's (space- or comma-"
+                          "separated; any method of `harness list`); the study's reference "
+                          "method is always run too")
     run.add_argument("--problems", nargs="+", metavar="PROBLEM",
                      help="only these problems (space- or comma-separated)")
     run.add_argument("--runs", type=_positive_int, help="runs per problem x method")

@@ -207,8 +207,8 @@ _TABLE = {
     "F4": (_schwefel_226, 500.0, None, "Schwefel 2.26, -sum x_i sin(sqrt|x_i|) (Yao f8)"),
     "F5": (_rastrigin, 5.12, None, "Rastrigin, sum x_i^2 - 10 cos(2 pi x_i) + 10 (Yao f9)"),
     "F6": (_ackley, 32.0, None, "Ackley (Yao f10)"),
-    "F7": (_foxholes, 65.536, 2, "Shekel's foxholes, 2-D (Yao f14)"),
-    "F8": (_kowalik, 5.0, 4, "Kowalik, 4-D least squares (Yao f15)"),
+    "F7": (_foxholes, 65.536, 2, "Shekel's foxholes (Yao f14)"),
+    "F8": (_kowalik, 5.0, 4, "Kowalik, least squares (Yao f15)"),
 }
 
 
