@@ -147,6 +147,7 @@ class _Episodes:
         self.params = self.adm[:, :self.dim]  # a view: d = 3 shares (M_d, B_d, K_d)
         self._centre_adm = self.adm[0].copy()  # the admittance at action 0
         self.scenario: list[Scenario | None] = [None] * n
+        self.common: Scenario | None = None  # the scenario of every episode, if they share one
         self.names = np.full(n, None, dtype=object)  # the scenarios' names (for infos)
         self.phase_rate = np.zeros(n)  # dt / stride: gait phase per integration step
         self.slot = np.full(n, -1, np.int64)
@@ -175,9 +176,14 @@ class _Episodes:
         index = np.atleast_1d(np.asarray(index, dtype=np.int64))
         if isinstance(scenarios, Scenario):
             scenarios = [scenarios] * len(index)
+        changed = False
         for i, scenario in zip(index.tolist(), scenarios):
             if scenario is not self.scenario[i]:  # (a restart of the same one keeps its slot)
                 self._assign(i, scenario)
+                changed = True
+        if changed:
+            first = self.scenario[0]
+            self.common = first if all(s is first for s in self.scenario) else None
         return index
 
     def _assign(self, i, scenario: Scenario):
@@ -623,14 +629,16 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
             if seeds[i] is not None:
                 self._rngs[i], _ = seeding.np_random(seeds[i])
         self._ep.start(index, [_resolve(choice, self._rng(i)) for i in index.tolist()])
-        self._autoreset[mask] = False
+        self._autoreset = self._autoreset & ~mask
         self._any_autoreset = bool(self._autoreset.any())
         self._all_reset = all(s is not None for s in self._ep.scenario)
         obs = self._ep.observe()
         # as SyncVectorEnv's: only the episodes reset have infos
-        infos = {"params": np.where(mask[:, None], self._ep.params, 0.0), "_params": mask.copy(),
-                 "stable": mask.copy(), "_stable": mask.copy()}
-        return obs, self._add_scenario_names(infos, mask)
+        reset = mask.copy()
+        reset.flags.writeable = False
+        infos = {"params": np.where(mask[:, None], self._ep.params, 0.0), "_params": reset,
+                 "stable": mask.copy(), "_stable": reset}
+        return obs, self._add_scenario_names(infos, reset)
 
     def step(self, actions):
         ep = self._ep
@@ -642,17 +650,19 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
         # compiled call, in self.scenario (a fresh sample for "sample")
         restart, any_restart = self._autoreset, self._any_autoreset
         if any_restart:
-            actions = ep.actions(actions)  # refused before anything changes, the RNGs included
-            index = np.flatnonzero(restart).tolist()
             if isinstance(self.scenario, str) and self.scenario == "sample":
+                actions = ep.actions(actions)  # refused before the RNGs draw
+                index = np.flatnonzero(restart).tolist()
                 ep.assign(index, [sample_scenario(self._rng(i)) for i in index])
-            else:
-                ep.assign(index, get_scenario(self.scenario))
+            elif ep.common is not get_scenario(self.scenario):  # (else they have it already)
+                actions = ep.actions(actions)  # refused before anything changes
+                ep.assign(np.flatnonzero(restart), get_scenario(self.scenario))
         rewards, obs, flags, n_ended = ep.step(actions, restart)
-        ended = flags[D.F_ENDED]
+        terminated, truncated, ended, stable = flags  # (the rows D.F_*, in their order)
+        ended.flags.writeable = False  # it is the infos' mask of this step's and the next's
         self._autoreset, self._any_autoreset = ended, n_ended > 0
-        return (obs, rewards, flags[D.F_TERMINATED], flags[D.F_TRUNCATED],
-                self._infos(flags[D.F_STABLE], ended, n_ended > 0, restart, any_restart))
+        return (obs, rewards, terminated, truncated,
+                self._infos(stable, ended, n_ended > 0, restart, any_restart))
 
     def _infos(self, stable, ended, any_ended, started, any_started):
         """The infos of a step, as SyncVectorEnv would assemble them from the single
@@ -664,18 +674,15 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
             self._add_scenario_names(infos, started)
         if any_ended:  # the metrics of the episodes that ended, 0 elsewhere
             table = ep.metric_columns(ended)
-            mask = ended.copy()
-            mask.flags.writeable = False
             for key, mask_key, row in self._metric_keys:
                 infos[key] = table[row]
-                infos[mask_key] = mask
+                infos[mask_key] = ended
         return infos
 
     def _add_scenario_names(self, infos, started):
         """infos["scenario"]: the scenario names of the episodes that ``started``."""
-        names = self._ep.names.copy()
-        names[~started] = None
-        infos["scenario"], infos["_scenario"] = names, started.copy()
+        infos["scenario"] = np.where(started, self._ep.names, None)
+        infos["_scenario"] = started  # (read-only)
         return infos
 
     def render(self):

@@ -400,11 +400,13 @@ def test_vector_env_autoreset_returns_to_the_constructors_scenario():
 
 
 @pytest.mark.parametrize("scenario, reset_options", [("sample", {}),
-                                                     ("nominal", {"scenario": "fast-cadence"})])
+                                                     ("nominal", {"scenario": "fast-cadence"}),
+                                                     ("nominal", {})])
 def test_vector_env_refusing_an_action_with_an_autoreset_pending_changes_nothing(
         scenario, reset_options):
     # the autoreset's new scenario (for "sample" a draw from the env's RNG) must not be taken
-    # before the actions are checked: after the refusal both envs go on alike
+    # before the actions are checked: after the refusal both envs go on alike. (With every
+    # episode in the scenario they restart into, nothing is assigned: the compiled step refuses.)
     n = 4
     native = gym.make_vec("ExoAdmittance-v0", num_envs=n, scenario=scenario,
                           vectorization_mode="vector_entry_point")
@@ -462,6 +464,30 @@ def test_vector_env_masked_reset_infos_and_a_changed_scenario_attribute_match_sy
         if "_scenario" in out_n[4]:
             restarted |= set(out_n[4]["scenario"][out_n[4]["_scenario"]])
     assert restarted == {"heavy-tall"}
+
+
+def test_vector_env_info_masks_are_read_only_and_cannot_change_the_autoreset():
+    # the mask of the episodes that ended is also the env's own list of the ones to restart
+    env = ExoAdmittanceVectorEnv(4)
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    for _ in range(300):  # wild actions: some episodes fail
+        _, _, terminated, truncated, infos = env.step(rng.uniform(-1, 1, (4, 3)))
+        if terminated.any():
+            break
+    else:
+        pytest.fail("no episode failed")
+    mask = infos["_rms_T_int_hip"]
+    np.testing.assert_array_equal(mask, terminated | truncated)
+    with pytest.raises(ValueError, match="read-only"):
+        mask[:] = False
+    terminated[:] = False  # the returned flags are the caller's to change
+    _, _, _, _, infos = env.step(np.zeros((4, 3)))
+    np.testing.assert_array_equal(infos["_scenario"], mask)
+    with pytest.raises(ValueError, match="read-only"):
+        infos["_scenario"][:] = True
+    assert list(infos["scenario"][mask]) == ["nominal"] * int(mask.sum())
+    assert all(name is None for name in infos["scenario"][~mask])
 
 
 def test_vector_env_shares_packed_scenarios():
