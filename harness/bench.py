@@ -754,6 +754,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out)
     write_csv(out, bench.rows, info)
     print(table(bench.rows))
+    if settings.quick and any(r.result == "FAIL" for r in bench.rows):
+        print("(quick: its figures are too small to judge a target; a FAIL here is no verdict, "
+              "and only an ERROR sets the exit status)")
     kind = "quick" if settings.quick else "full"
     print(f"\n{kind} bench: {info['bench wall time']} on {info['cpu']} "
           f"({settings.cores} cores, load {info['load average (1, 5, 15 min) at end']}); "

@@ -139,6 +139,10 @@ def _run(args: argparse.Namespace) -> int:
                                    budget=args.budget, seed=args.seed)
     except study_mod.StudyError as exc:
         return _fail(str(exc))
+    requested = {m.lower() for m in _names(args.methods) or ()}
+    if requested and study.reference.lower() not in requested:
+        print(f"--methods: {study.reference} runs too, as the study's reference (every other "
+              f"method is compared with it)", file=sys.stderr)
     out = Path(args.out) if args.out else Path("results") / study.name
     try:
         outcome = run_study(study, out, executor=executor, workers=args.workers,

@@ -164,7 +164,10 @@ def run_study(study: Study, out: str | Path, *, executor: str = "process",
     records = dict(stored)  # what the log holds (nothing has been appended since it was read)
     outside = sum(key not in planned for key in records)
     failed = 0
-    bar = _progress_bar(len(tasks), len(tasks) - len(pending), study.name, progress)
+    # (with every run stored there is no progress to show: off a terminal the bar would print
+    # its full line twice)
+    bar = _progress_bar(len(tasks), len(tasks) - len(pending), study.name,
+                        progress and bool(pending))
     best: dict[str, float] = {}
     for rec in _planned(records, planned):
         if rec.get("status") == "ok":

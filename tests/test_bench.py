@@ -66,3 +66,19 @@ def test_table_formats_missing_values():
             bench.Row("b", "figure b", None, "", result="ERROR", note="why")]
     text = bench.table(rows)
     assert "figure a" in text and "10.0x" in text and "ERROR" in text
+
+
+@pytest.mark.parametrize("quick", [True, False])
+def test_a_missed_target_fails_the_full_bench_only(tmp_path, capsys, monkeypatch, quick):
+    def missed(b):
+        b.add(bench.Row("fake", "a figure that misses", 1.0, "x", 2.0, "base", 0.5, ">= 1x",
+                        bench._judge(False)))
+
+    monkeypatch.setitem(bench.FIGURES, "env", missed)
+    monkeypatch.setattr(bench, "bench_machine", lambda b: None)
+    flags = ["--quick"] if quick else []
+    code = bench.main([*flags, "--only", "env", "--out", str(tmp_path / "b.csv")])
+    out = capsys.readouterr().out
+    assert "| FAIL" in out
+    assert code == (0 if quick else 1)
+    assert ("a FAIL here is no verdict" in out) == quick

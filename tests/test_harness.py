@@ -327,6 +327,20 @@ def test_a_run_with_flags_says_so_in_the_description_and_reuses_the_stored_runs(
     assert json.loads((out / "study.json").read_text())["description"] == subset.description
 
 
+def test_methods_flag_says_when_it_adds_the_reference_and_a_stored_study_shows_no_bar(
+        tmp_path, capsys):
+    path, out = write_study(tmp_path, "s", SMALL), tmp_path / "out"
+    args = ["run", str(path), "--out", str(out), "--problems", "F1", "--runs", "1"]
+    assert cli.main([*args, "--methods", "pso"]) == 0
+    err = capsys.readouterr().err
+    assert "--methods: izoa runs too, as the study's reference" in err
+    assert "2/2" in err  # the progress bar (stderr is not a terminal here)
+    assert cli.main([*args, "--methods", "izoa,pso"]) == 0  # every run stored: no bar
+    captured = capsys.readouterr()
+    assert "(2 already stored, 0 run now" in captured.out
+    assert "runs too" not in captured.err and "2/2" not in captured.err
+
+
 def test_a_module_that_fails_at_import_is_refused_when_the_study_is_checked(
         tmp_path, capsys, monkeypatch):
     (tmp_path / "broken_objective.py").write_text("raise RuntimeError('no licence server')\n")
