@@ -263,6 +263,13 @@ def fmt(value, digits: int = 3) -> str:
     return f"{value:.{max(digits - 1, 1)}e}"
 
 
+def _run_counts(pairs) -> str:
+    """The numbers of runs in the tests of ``pairs``: "2", or "2–5"."""
+    tested = pairs[pairs["p_value"].notna()]
+    counts = sorted({*tested["n"], *tested["n_reference"]})
+    return str(counts[0]) if len(counts) == 1 else f"{counts[0]}–{counts[-1]}"
+
+
 def markdown_table(header: list[str], rows: list[list]) -> str:
     lines = ["| " + " | ".join(header) + " |", "| " + " | ".join("---" for _ in header) + " |"]
     lines += ["| " + " | ".join(fmt(c) if not isinstance(c, str) else c for c in row) + " |"
@@ -320,6 +327,11 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
             f"(`{reference}`): **+** significantly better, **−** significantly worse, **=** no "
             "significant difference (two-sided Wilcoxon rank-sum, Holm-corrected across problems, "
             "α = 0.05).", ""]
+    floor = stats.smallest_holm_p(pairs)
+    if floor >= stats.ALPHA:
+        out += [f"With {_run_counts(pairs)} runs per method, no mark can be + or −: the smallest "
+                f"Holm-corrected p-value these samples could give, whatever their values, is "
+                f"{floor:.2g} (more runs: `--runs`).", ""]
     if noisy:
         out += [_noise_note(noisy, value_of, basis), ""]
     marks = {(r.problem, r.method): r.mark for r in pairs.itertuples()}

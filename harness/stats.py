@@ -186,6 +186,22 @@ def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.D
     return table
 
 
+def smallest_holm_p(pairs: pd.DataFrame) -> float:
+    """The smallest Holm-corrected p-value any pair of ``pairs`` (:func:`pairwise`) could have
+    had, whatever its values: the p of the rank-sum test on two samples of its sizes wholly
+    apart, times the number of tests of its method (Holm's factor for the smallest). At or above
+    alpha, no mark could have been + or − (too few runs); NaN if no pair was tested."""
+    from scipy.stats import mannwhitneyu
+
+    tested = pairs[pairs["p_value"].notna()]
+    floor = math.nan
+    for _method, sel in tested.groupby("method", sort=False):
+        for n, m in set(zip(sel["n"], sel["n_reference"])):
+            apart = mannwhitneyu(np.arange(n), np.arange(n, n + m), alternative="two-sided")
+            floor = np.fmin(floor, min(1.0, float(apart.pvalue) * len(sel)))
+    return float(floor)
+
+
 def rank_sum_tests(samples: list[tuple[np.ndarray, np.ndarray]]
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Two-sided Wilcoxon rank-sum p-values, A12 and the Mann-Whitney U statistic (of the method

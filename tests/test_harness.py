@@ -1161,6 +1161,27 @@ def test_pairwise_statistics_against_scipy_and_statsmodels():
     assert wtl.iloc[0][["wins", "ties", "losses"]].tolist() == [1, 1, 1]
 
 
+@pytest.mark.parametrize("runs, floor", [(2, 3 * (2 / 6)), (3, 3 * (2 / 20)), (6, 3 * (2 / 924))])
+def test_the_smallest_attainable_holm_p_is_that_of_samples_wholly_apart(runs, floor):
+    # two-sided exact rank-sum: samples of n and n wholly apart give p = 2 / C(2n, n); Holm
+    # multiplies the smallest of a method's 3 tests by 3
+    rows = [{"problem": p, "method": m, "run": r, "best": (10.0 if m == "m" else 0.0) + r}
+            for p in ("P1", "P2", "P3") for m in ("ref", "m") for r in range(runs)]
+    pairs = stats.pairwise(pd.DataFrame(rows), "ref")
+    assert stats.smallest_holm_p(pairs) == pytest.approx(min(1.0, floor))
+    assert pairs["p_holm"].min() == pytest.approx(min(1.0, floor))  # these samples attain it
+    assert (pairs["mark"] == "-").all() == (floor < stats.ALPHA)
+
+
+def test_a_study_with_too_few_runs_for_any_mark_says_so_in_its_report(tmp_path):
+    path, out = write_study(tmp_path, "few", SMALL), tmp_path / "out"
+    assert run_cli(str(path), "--out", str(out), "--runs", "2") == 0
+    text = (out / "report.md").read_text()
+    assert "With 2 runs per method, no mark can be + or −" in text and "is 0.67" in text
+    assert run_cli(str(path), "--out", str(out), "--runs", "5") == 0  # 2/252 · 2 problems
+    assert "no mark can be" not in (out / "report.md").read_text()
+
+
 def test_batched_rank_sum_tests_equal_one_scipy_call_per_pair():
     from scipy.stats import mannwhitneyu
 
