@@ -43,7 +43,6 @@ from concurrent.futures import (
     FIRST_COMPLETED,
     Future,
     ProcessPoolExecutor,
-    ThreadPoolExecutor,
     wait,
 )
 from concurrent.futures.process import BrokenProcessPool
@@ -252,8 +251,9 @@ def _probe(address: str) -> None:
     if scheme not in ("tcp", "tls"):
         return
     host, port = parse_host_port(location)
-    try:
-        socket.create_connection((host, port), timeout=PROBE_TIMEOUT).close()
+    try:  # (the name's lookup included, which create_connection's timeout does not bound)
+        _within(PROBE_TIMEOUT, socket.create_connection, (host, port), timeout=PROBE_TIMEOUT
+                ).close()
     except TimeoutError:
         raise TimeoutError(f"no answer from {location} within {PROBE_TIMEOUT:g} s") from None
     except ConnectionRefusedError:
@@ -264,14 +264,28 @@ def _probe(address: str) -> None:
             connect(address, **Security().get_connection_args("client")), PROBE_TIMEOUT)
         await comm.close()
 
-    # (in a thread of its own: the caller may be running an event loop, e.g. Jupyter's)
-    with ThreadPoolExecutor(1) as thread:
+    try:  # (in a thread of its own: the caller may be running an event loop, e.g. Jupyter's)
+        _within(2 * PROBE_TIMEOUT, asyncio.run, handshake())
+    except TimeoutError:
+        raise TimeoutError(
+            f"no Dask handshake within {PROBE_TIMEOUT:g} s: is it the scheduler's port "
+            f"(usually 8786; the dashboard is 8787)?") from None
+
+
+def _within(seconds: float, fn: Callable, *args, **kwargs) -> Any:
+    """fn(*args, **kwargs), run in a daemon thread and waited for at most ``seconds`` (then
+    TimeoutError). A blocked name lookup cannot be interrupted, but it need not hold the
+    caller, nor its exit."""
+    future: Future = Future()
+
+    def call():
         try:
-            thread.submit(asyncio.run, handshake()).result()
-        except TimeoutError:
-            raise TimeoutError(
-                f"no Dask handshake within {PROBE_TIMEOUT:g} s: is it the scheduler's port "
-                f"(usually 8786; the dashboard is 8787)?") from None
+            future.set_result(fn(*args, **kwargs))
+        except BaseException as exc:  # (re-raised in the caller)
+            future.set_exception(exc)
+
+    threading.Thread(target=call, daemon=True, name="scheduler-probe").start()
+    return future.result(timeout=seconds)
 
 
 def dask_setup(worker) -> None:

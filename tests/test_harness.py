@@ -223,6 +223,25 @@ def test_a_silent_scheduler_address_is_given_up_after_the_probe_timeout(monkeypa
         executors.make("dask", scheduler="tcp://10.1.2.3:8786").start()
 
 
+def test_a_name_lookup_that_hangs_is_given_up_after_the_probe_timeout(monkeypatch):
+    release = threading.Event()
+
+    def hanging(*args, **kwargs):  # a resolver that never answers (until the test ends)
+        release.wait(60)
+        raise socket.gaierror("released")
+
+    monkeypatch.setattr(executors, "PROBE_TIMEOUT", 0.3)
+    monkeypatch.setattr(executors.socket, "getaddrinfo", hanging)
+    started = time.monotonic()
+    try:
+        with pytest.raises(executors.ExecutorUnavailable,
+                           match=r"no answer from scheduler\.example:8786 within 0\.3 s"):
+            executors.make("dask", scheduler="scheduler.example:8786").start()
+        assert time.monotonic() - started < 5
+    finally:
+        release.set()
+
+
 def test_the_dask_executor_without_distributed_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # (import distributed fails)
     with pytest.raises(executors.ExecutorUnavailable, match=r"pip install "
