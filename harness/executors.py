@@ -288,6 +288,13 @@ def _within(seconds: float, fn: Callable, *args, **kwargs) -> Any:
     return future.result(timeout=seconds)
 
 
+def _lost_result_filter(record: logging.LogRecord) -> bool:
+    """Drops the LocalCluster scheduler's "Couldn't gather keys" error: it is logged when a
+    worker dies holding a finished run's result, which the client then has computed again (the
+    runner waits for it). Every other message passes."""
+    return not str(record.msg).startswith("Couldn't gather keys")
+
+
 def dask_setup(worker) -> None:
     """Preloaded into the LocalCluster's worker processes (restarted ones included): they
     ignore Ctrl-C. The terminal sends SIGINT to the whole process group, and each worker would
@@ -337,8 +344,10 @@ class DaskExecutor(_Executor):
                 # Ctrl-C: the workers ignore it (dask_setup); they are also started with it
                 # ignored, which they inherit, for the moment before the preload runs. (A
                 # Ctrl-C in the second or so this takes is lost.) Distributed's warnings (a
-                # worker restarted, tasks cancelled at the end) are not shown: the runner
-                # re-runs or records what they are about.
+                # worker restarted, tasks cancelled at the end) are not shown, nor the
+                # scheduler's error on a result lost with a dead worker: the runner re-runs or
+                # records what they are about.
+                logging.getLogger("distributed.scheduler").addFilter(_lost_result_filter)
                 with _sigint_ignored():
                     self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                                  processes=True, host="127.0.0.1",
@@ -356,6 +365,7 @@ class DaskExecutor(_Executor):
             client.close()
         if cluster is not None:
             cluster.close()
+            logging.getLogger("distributed.scheduler").removeFilter(_lost_result_filter)
 
     def run(self, tasks: list[dict[str, Any]]) -> Iterator[dict[str, Any]]:
         from distributed import as_completed as dask_completed

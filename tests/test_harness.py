@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import os
 import signal
 import socket
@@ -816,6 +817,22 @@ def test_ctrl_c_of_a_local_dask_run_prints_one_message_and_no_worker_traceback(t
     assert [line for line in err.splitlines() if line.strip()] == [
         f"interrupted: {finished} of the 200 runs are stored in {out}; run the same command "
         f"again to resume"]
+
+
+def test_a_lost_result_is_not_reported_as_a_scheduler_error(caplog):
+    # a worker that dies holding a finished run's result: the scheduler logs an ERROR while the
+    # client has the run computed again; the LocalCluster's scheduler runs in this process
+    pytest.importorskip("distributed")
+    scheduler_log = logging.getLogger("distributed.scheduler")
+    with executors.make("dask", workers=1) as runner_:
+        runner_._connect()  # (the LocalCluster starts, as for the first runs)
+        caplog.clear()
+        with caplog.at_level(logging.ERROR, logger="distributed.scheduler"):
+            scheduler_log.error("Couldn't gather keys: %s", {"harness-F1-izoa-2": "queued"})
+            scheduler_log.error("another error")
+        assert [r.getMessage() for r in caplog.records] == ["another error"]
+    scheduler_log.error("Couldn't gather keys: %s", {})  # the cluster closed: not filtered
+    assert caplog.records[-1].getMessage() == "Couldn't gather keys: {}"
 
 
 def _ignores_sigint(pid: int) -> bool:
