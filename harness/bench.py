@@ -21,7 +21,9 @@ Figures (``--only`` takes the group names in brackets):
           ``SyncVectorEnv`` of 64 of ours: 1 000 steps from a seeded reset (with autoreset:
           about four episodes per env; the reset is under 1% of a native run), seeded actions.
           With Stable-Baselines3 installed, also (no target) :class:`exo_env.sb3.ExoVecEnv`
-          against SB3's ``DummyVecEnv`` of 64 single envs, what ``make_vec_env`` builds.
+          against SB3's ``DummyVecEnv`` of 64 single envs, what ``make_vec_env`` builds. And
+          (no target) one process per core running the native vector env at once, as several
+          trainings on one machine: each on ``NUMBA_NUM_THREADS=1`` against numba's default.
 [mealpy]  wall time of zoa, pso, gwo and woa on F1 (30-D, 18 030 evaluations, population 30)
           against mealpy 3's ``Original*`` at the same budget (its epochs set so that its
           schedule matches: ZOA evaluates 2 x pop per epoch, the others pop), each objective
@@ -410,6 +412,73 @@ def bench_vector(b: Bench) -> None:
               f"{s.vec_steps} vector steps (autoreset) each, seeded random actions, numba "
               f"threads {threads}, median of {s.repeats}, interleaved{one}"))
     _bench_sb3_vec_env(b)
+    _bench_side_by_side(b)
+
+
+#: One of the processes of :func:`_bench_side_by_side`: the native vector env, warmed up, then
+#: (on "go" from stdin, so that all of them start together) timed; prints env-steps/s.
+_SIDE_BY_SIDE = """\
+import sys, time
+import numpy as np
+from exo_env.envs import ExoAdmittanceVectorEnv
+n, steps = int(sys.argv[1]), int(sys.argv[2])
+env = ExoAdmittanceVectorEnv(n)
+actions = np.random.default_rng(0).uniform(-1, 1, (steps, n, 3)).astype(np.float32)
+env.reset(seed=0)
+for a in actions[:50]:
+    env.step(a)
+print("ready", flush=True)
+sys.stdin.readline()
+env.reset(seed=0)
+start = time.perf_counter()
+for a in actions:
+    env.step(a)
+print(n * steps / (time.perf_counter() - start), flush=True)
+"""
+
+
+def _bench_side_by_side(b: Bench) -> None:
+    """For users who run several trainings on one machine: one process per core, each with the
+    native vector env, started together, on numba's default thread count (every core) and on
+    NUMBA_NUM_THREADS=1. No target: the issue does not set one."""
+    s = b.settings
+    if s.cores < 2:
+        return
+    steps = s.vec_steps
+
+    def together(threads: int | None) -> list[float]:
+        env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
+        if threads is not None:
+            env["NUMBA_NUM_THREADS"] = str(threads)
+        procs = [subprocess.Popen([sys.executable, "-c", _SIDE_BY_SIDE, str(s.vec_envs),
+                                   str(steps)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                  stderr=subprocess.PIPE, text=True, env=env)
+                 for _ in range(s.cores)]
+        for proc in procs:
+            proc.stdout.readline()  # "ready" (or "" if it failed: its error is read below)
+        for proc in procs:
+            proc.stdin.write("go\n")
+            proc.stdin.flush()
+        rates = []
+        for proc in procs:
+            out, err = proc.communicate()
+            if proc.returncode != 0:
+                raise RuntimeError(f"a side-by-side process failed: {err.strip()[-400:]}")
+            rates.append(float(out.split()[-1]))
+        return rates
+
+    runs = {"all": [], "one": []}
+    for _ in range(s.fresh_repeats):
+        runs["all"] += together(None)
+        runs["one"] += together(1)
+    one, every = _median(runs["one"]), _median(runs["all"])
+    b.add(Row("vector_side_by_side", f"native vector env, {s.cores} processes side by side, "
+              f"env-steps/s each: NUMBA_NUM_THREADS=1 vs all {s.cores} threads", one,
+              "env-steps/s", every, f"each process on numba's {s.cores} threads", one / every,
+              "", "INFO", _spread(runs["one"]),
+              f"{s.cores} processes (one per core) started together, {s.vec_envs} envs, "
+              f"{steps} steps each, seeded random actions; median over the processes of "
+              f"{s.fresh_repeats} rounds of each setting"))
 
 
 def _bench_sb3_vec_env(b: Bench) -> None:

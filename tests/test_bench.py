@@ -82,3 +82,14 @@ def test_a_missed_target_fails_the_full_bench_only(tmp_path, capsys, monkeypatch
     assert "| FAIL" in out
     assert code == (0 if quick else 1)
     assert ("a FAIL here is no verdict" in out) == quick
+
+
+def test_side_by_side_processes_report_both_thread_settings():
+    b = bench.Bench(bench.Settings.make(quick=True, repeats=None))
+    if b.settings.cores < 2:
+        pytest.skip("one core: nothing runs side by side")
+    bench._bench_side_by_side(b)
+    (row,) = b.rows
+    assert row.id == "vector_side_by_side" and row.result == "INFO"
+    assert row.value > 0 and row.baseline > 0 and row.ratio == row.value / row.baseline
+    assert row.repeats.startswith(f"{b.settings.cores}: ")  # one rate per process
