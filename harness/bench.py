@@ -37,8 +37,9 @@ Figures (``--only`` takes the group names in brackets):
           and given in the note with the machine's parallel capacity.
 [fresh]   the first evaluation in a fresh process with a warm numba cache (after one warm-up
           process): import + construction + first J, and the process's total wall time.
-[machine] (always) how much parallelism the machine gives right now: ``cores`` pure-Python
-          processes at once against one alone; context for the all-core figures.
+[machine] (always, first and last) how much parallelism the machine gives right now:
+          ``cores`` pure-Python processes at once against one alone; context for the all-core
+          figures.
 
 ``--quick`` (about 30 s) shrinks batches, repeats and the study; its figures are a smoke test,
 not the measurement; the full bench takes about 2 minutes on 2 cores. Exit status: 0 every
@@ -234,9 +235,10 @@ def machine(settings: Settings) -> dict[str, str]:
 # ------------------------------------------------------------------------------------ figures
 
 
-def bench_machine(b: Bench) -> None:
+def bench_machine(b: Bench, at_end: bool = False) -> None:
     """Pure-Python CPU work in ``cores`` processes at once vs one alone: the parallelism the
-    machine gives right now (another user's job on a shared machine shows up here)."""
+    machine gives right now (another user's job on a shared machine shows up here). Measured
+    first and again last, so that the table shows whether the host changed during the run."""
     n = b.settings.cores
     loops = 1_500_000 if b.settings.quick else 4_000_000
     code = ("import time\nt = time.perf_counter()\ns = 0\n"
@@ -253,8 +255,10 @@ def bench_machine(b: Bench) -> None:
         times["all"].append(run(n))
     one, all_ = _median(times["one"]), _median(times["all"])
     capacity = n * one / all_
-    b.add(Row("machine_parallelism", f"machine: parallel capacity, {n} busy processes vs 1",
-              capacity, "x", 1.0, "1 process", capacity / 1.0, f"(ideal {n})", "INFO",
+    b.add(Row("machine_parallelism" + ("_end" if at_end else ""),
+              f"machine: parallel capacity, {n} busy processes vs 1"
+              + (", at the end" if at_end else ""), capacity, "x", 1.0, "1 process",
+              capacity / 1.0, f"(ideal {n})", "INFO",
               _spread(times["all"]),
               f"{n} pure-Python loops at once took {_fmt(all_)} s each vs {_fmt(one)} s alone; "
               f"load average {_loadavg()}"))
@@ -818,6 +822,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             bench.add(Row(group, f"{group}: could not be measured", None, "", result="ERROR",
                           note=f"{type(exc).__name__}: {exc}"))
             traceback.print_exc(file=sys.stderr)
+    bench_machine(bench, at_end=True)
     info["load average (1, 5, 15 min) at end"] = _loadavg()
     info["bench wall time"] = f"{time.perf_counter() - started:.1f} s"
     out = Path(args.out)

@@ -30,8 +30,8 @@ def test_quick_bench_writes_the_table(quick_csv, capsys):
     rows = bench.read_csv(out)
     assert rows and list(rows[0]) == list(bench.COLUMNS)
     ids = {row["id"] for row in rows}
-    assert {"machine_parallelism", "exo_1core_vs_reference", "exo_1core_absolute",
-            "exo_allcores", "env_single"} <= ids
+    assert {"machine_parallelism", "machine_parallelism_end", "exo_1core_vs_reference",
+            "exo_1core_absolute", "exo_allcores", "env_single"} <= ids
     for row in rows:
         assert row["result"] in RESULTS, row
         assert row["result"] != "ERROR", row["note"]
@@ -75,7 +75,7 @@ def test_a_missed_target_fails_the_full_bench_only(tmp_path, capsys, monkeypatch
                         bench._judge(False)))
 
     monkeypatch.setitem(bench.FIGURES, "env", missed)
-    monkeypatch.setattr(bench, "bench_machine", lambda b: None)
+    monkeypatch.setattr(bench, "bench_machine", lambda b, at_end=False: None)
     flags = ["--quick"] if quick else []
     code = bench.main([*flags, "--only", "env", "--out", str(tmp_path / "b.csv")])
     out = capsys.readouterr().out
