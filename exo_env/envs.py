@@ -158,7 +158,10 @@ class _Episodes:
         self._users: list[int] = []  # slot -> number of episodes reading it
         self._high = np.concatenate([_OBS_HIGH, np.ones(self.dim)])
         self._work = D.new_workspace(n)
+        # (read-only, as the vector env's restart masks are: numba compiles a kernel once per
+        # argument type, and a read-only array is another type)
         self._no_restart = np.zeros(n, dtype=bool)
+        self._no_restart.flags.writeable = False
 
     # --- starting episodes ---------------------------------------------------------------------
     def start(self, index, scenarios):
@@ -201,9 +204,15 @@ class _Episodes:
                     f"scenario {scenario.name!r} has {scenario.sim.dt}, the others "
                     f"{self.control_dt / self.n_sub}")
             self.n_sub = n_sub  # the only episode (or the first) sets the step count
-        if self.slot[i] >= 0:
-            self._users[self.slot[i]] -= 1
-        slot = self._load(scenario)
+        old = self.slot[i]
+        if old >= 0:  # (first, so that its slot can take the new scenario)
+            self._users[old] -= 1
+        try:
+            slot = self._load(scenario)
+        except BaseException:
+            if old >= 0:
+                self._users[old] += 1
+            raise
         self._users[slot] += 1
         self.slot[i] = slot
         self.scenario[i] = scenario
@@ -584,7 +593,7 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self._ep = _Episodes(self.num_envs, self.bounds, self.weights, self.control_dt)
         self._rngs: list[np.random.Generator | None] = [None] * self.num_envs
-        self._autoreset = np.zeros(self.num_envs, dtype=bool)  # ended at the last step
+        self._autoreset = self._ep._no_restart  # ended at the last step (read-only, as all)
         self._any_autoreset = False
         self._metric_keys = [(key, f"_{key}", row) for row, key in enumerate(METRIC_NAMES)
                              if key != "stable"]  # ("stable" is in every step's infos)
@@ -597,6 +606,31 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
     def current_scenarios(self) -> tuple[Scenario | None, ...]:
         """The scenario of each current episode (None for one never reset)."""
         return tuple(self._ep.scenario)
+
+    def get_attr(self, name: str) -> tuple:
+        """An attribute of every sub-environment, as ``SyncVectorEnv.get_attr`` gives it: the
+        episodes share the environment's attributes, and ``current_scenario`` is each one's."""
+        if name == "current_scenario":
+            return self.current_scenarios
+        return (getattr(self, name),) * self.num_envs
+
+    def set_attr(self, name: str, values) -> None:
+        """As ``SyncVectorEnv.set_attr``, for ``scenario`` (the others are fixed at
+        construction): one value for every sub-environment, or a list or tuple of one each —
+        equal ones, as the episodes share the attribute."""
+        if name != "scenario":
+            raise ValueError(f"set_attr: only 'scenario' can be set on {type(self).__name__} "
+                             f"(the other attributes are fixed at construction), got {name!r}")
+        if isinstance(values, (list, tuple)):
+            if len(values) != self.num_envs:
+                raise ValueError(f"set_attr: {len(values)} values for {self.num_envs} "
+                                 f"sub-environments")
+            if any(not (v is values[0] or v == values[0]) for v in values):
+                raise ValueError("set_attr: the episodes of a native vector env share one "
+                                 "scenario attribute; for different ones per episode, use "
+                                 "reset options or SyncVectorEnv")
+            values = values[0]
+        self.scenario = values
 
     def _rng(self, i):
         if self._rngs[i] is None:
@@ -630,6 +664,7 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
                 self._rngs[i], _ = seeding.np_random(seeds[i])
         self._ep.start(index, [_resolve(choice, self._rng(i)) for i in index.tolist()])
         self._autoreset = self._autoreset & ~mask
+        self._autoreset.flags.writeable = False
         self._any_autoreset = bool(self._autoreset.any())
         self._all_reset = all(s is not None for s in self._ep.scenario)
         obs = self._ep.observe()

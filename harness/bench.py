@@ -420,7 +420,9 @@ def bench_vector(b: Bench) -> None:
 
 
 #: One of the processes of :func:`_bench_side_by_side`: the native vector env, warmed up, then
-#: (on "go" from stdin, so that all of them start together) timed; prints env-steps/s.
+#: (on "go" from stdin, so that all of them start together) timed over its first ``steps``
+#: steps, and run as many more, so that the others are still running while it is timed;
+#: prints env-steps/s.
 _SIDE_BY_SIDE = """\
 import sys, time
 import numpy as np
@@ -437,14 +439,17 @@ env.reset(seed=0)
 start = time.perf_counter()
 for a in actions:
     env.step(a)
-print(n * steps / (time.perf_counter() - start), flush=True)
+rate = n * steps / (time.perf_counter() - start)
+for a in actions:
+    env.step(a)
+print(rate, flush=True)
 """
 
 
 def _bench_side_by_side(b: Bench) -> None:
     """For users who run several trainings on one machine: one process per core, each with the
     native vector env, started together, on numba's default thread count (every core) and on
-    NUMBA_NUM_THREADS=1. No target: the issue does not set one."""
+    NUMBA_NUM_THREADS=1. No target is set for it."""
     s = b.settings
     if s.cores < 2:
         return
@@ -461,8 +466,9 @@ def _bench_side_by_side(b: Bench) -> None:
         for proc in procs:
             proc.stdout.readline()  # "ready" (or "" if it failed: its error is read below)
         for proc in procs:
-            proc.stdin.write("go\n")
-            proc.stdin.flush()
+            with contextlib.suppress(BrokenPipeError):  # (one that failed)
+                proc.stdin.write("go\n")
+                proc.stdin.flush()
         rates = []
         for proc in procs:
             out, err = proc.communicate()
@@ -481,13 +487,14 @@ def _bench_side_by_side(b: Bench) -> None:
               "env-steps/s", every, f"each process on numba's {s.cores} threads", one / every,
               "", "INFO", _spread(runs["one"]),
               f"{s.cores} processes (one per core) started together, {s.vec_envs} envs, "
-              f"{steps} steps each, seeded random actions; median over the processes of "
-              f"{s.fresh_repeats} rounds of each setting"))
+              f"each timed over its first {steps} of {2 * steps} steps, seeded random "
+              f"actions; median over the processes of {s.fresh_repeats} rounds of each "
+              "setting"))
 
 
 def _bench_sb3_vec_env(b: Bench) -> None:
     """For Stable-Baselines3 users: exo_env.sb3.ExoVecEnv against SB3's DummyVecEnv of single
-    envs (what ``make_vec_env`` builds). No target: the issue does not set one."""
+    envs (what ``make_vec_env`` builds). No target is set for it."""
     try:
         from stable_baselines3.common.vec_env import DummyVecEnv
     except ImportError:
@@ -815,22 +822,22 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"harness bench ({info['mode']}) on {info['cpu']}, {settings.cores} cores",
           file=sys.stderr, flush=True)
     bench_machine(bench)
-    for group in groups:
+    for group, measure in [*((g, FIGURES[g]) for g in groups),
+                           ("machine", lambda b: bench_machine(b, at_end=True))]:
         try:
-            FIGURES[group](bench)
+            measure(bench)
         except Exception as exc:  # the table says what could not be measured, and why
             bench.add(Row(group, f"{group}: could not be measured", None, "", result="ERROR",
                           note=f"{type(exc).__name__}: {exc}"))
             traceback.print_exc(file=sys.stderr)
-    bench_machine(bench, at_end=True)
     info["load average (1, 5, 15 min) at end"] = _loadavg()
     info["bench wall time"] = f"{time.perf_counter() - started:.1f} s"
     out = Path(args.out)
     write_csv(out, bench.rows, info)
     print(table(bench.rows))
     if settings.quick and any(r.result == "FAIL" for r in bench.rows):
-        print("(quick: its figures are too small to judge a target; a FAIL here is no verdict, "
-              "and only an ERROR sets the exit status)")
+        print("(--quick: batches and repeats are too small to judge a target; a FAIL here is "
+              "no verdict, and only an ERROR makes the exit status non-zero)")
     kind = "quick" if settings.quick else "full"
     print(f"\n{kind} bench: {info['bench wall time']} on {info['cpu']} "
           f"({settings.cores} cores, load {info['load average (1, 5, 15 min) at end']}); "

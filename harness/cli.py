@@ -141,8 +141,8 @@ def _run(args: argparse.Namespace) -> int:
         return _fail(str(exc))
     requested = {m.lower() for m in _names(args.methods) or ()}
     if requested and study.reference.lower() not in requested:
-        print(f"--methods: {study.reference} runs too, as the study's reference (every other "
-              f"method is compared with it)", file=sys.stderr)
+        print(f"--methods: added {study.reference}, the study's reference (every other method "
+              f"is compared with it)", file=sys.stderr)
     out = Path(args.out) if args.out else Path("results") / study.name
     try:
         outcome = run_study(study, out, executor=executor, workers=args.workers,

@@ -42,9 +42,11 @@ from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import (
     FIRST_COMPLETED,
     Future,
+    InvalidStateError,
     ProcessPoolExecutor,
     wait,
 )
+from concurrent.futures import TimeoutError as FuturesTimeoutError
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any
 
@@ -275,17 +277,28 @@ def _probe(address: str) -> None:
 def _within(seconds: float, fn: Callable, *args, **kwargs) -> Any:
     """fn(*args, **kwargs), run in a daemon thread and waited for at most ``seconds`` (then
     TimeoutError). A blocked name lookup cannot be interrupted, but it need not hold the
-    caller, nor its exit."""
+    caller, nor its exit; what it returns too late is closed, if it can be."""
     future: Future = Future()
 
     def call():
         try:
-            future.set_result(fn(*args, **kwargs))
+            result = fn(*args, **kwargs)
         except BaseException as exc:  # (re-raised in the caller)
-            future.set_exception(exc)
+            with contextlib.suppress(InvalidStateError):  # (unless it gave up)
+                future.set_exception(exc)
+            return
+        try:
+            future.set_result(result)
+        except InvalidStateError:  # the caller gave up: a socket would be left open
+            with contextlib.suppress(Exception):
+                result.close()
 
     threading.Thread(target=call, daemon=True, name="scheduler-probe").start()
-    return future.result(timeout=seconds)
+    try:
+        return future.result(timeout=seconds)
+    except FuturesTimeoutError:  # (not the builtin TimeoutError before Python 3.11)
+        future.cancel()
+        raise TimeoutError(f"no result within {seconds:g} s") from None
 
 
 def _lost_result_filter(record: logging.LogRecord) -> bool:
@@ -347,7 +360,6 @@ class DaskExecutor(_Executor):
                 # worker restarted, tasks cancelled at the end) are not shown, nor the
                 # scheduler's error on a result lost with a dead worker: the runner re-runs or
                 # records what they are about.
-                logging.getLogger("distributed.scheduler").addFilter(_lost_result_filter)
                 with _sigint_ignored():
                     self._cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1,
                                                  processes=True, host="127.0.0.1",
@@ -355,6 +367,7 @@ class DaskExecutor(_Executor):
                                                  env={"NUMBA_NUM_THREADS": "1"},
                                                  preload=[__name__],
                                                  silence_logs=logging.ERROR)
+                logging.getLogger("distributed.scheduler").addFilter(_lost_result_filter)
                 self._client = Client(self._cluster)
         return self._client
 

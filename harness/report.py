@@ -328,10 +328,10 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
             "significant difference (two-sided Wilcoxon rank-sum, Holm-corrected across problems, "
             "α = 0.05).", ""]
     floor = stats.smallest_holm_p(pairs)
-    if floor >= stats.ALPHA:
+    if floor >= stats.ALPHA and (pairs["mark"].isin(["=", "n/a"])).all():
         out += [f"With {_run_counts(pairs)} runs per method, no mark can be + or −: the smallest "
-                f"Holm-corrected p-value these samples could give, whatever their values, is "
-                f"{floor:.2g} (more runs: `--runs`).", ""]
+                f"Holm-corrected p-value samples of these sizes can give is {floor:.2g} (more "
+                f"runs: `--runs`).", ""]
     if noisy:
         out += [_noise_note(noisy, value_of, basis), ""]
     marks = {(r.problem, r.method): r.mark for r in pairs.itertuples()}

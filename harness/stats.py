@@ -188,17 +188,20 @@ def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.D
 
 def smallest_holm_p(pairs: pd.DataFrame) -> float:
     """The smallest Holm-corrected p-value any pair of ``pairs`` (:func:`pairwise`) could have
-    had, whatever its values: the p of the rank-sum test on two samples of its sizes wholly
-    apart, times the number of tests of its method (Holm's factor for the smallest). At or above
-    alpha, no mark could have been + or − (too few runs); NaN if no pair was tested."""
-    from scipy.stats import mannwhitneyu
-
+    had, whatever its values: the smaller p of :func:`rank_sum_tests` on two samples of its
+    sizes wholly apart, all values distinct (the exact test, for small samples) or each sample
+    one value (ties: the normal approximation, which can go lower), times the number of tests
+    of its method (Holm's factor for the smallest). At or above alpha, no mark could have been
+    + or − (too few runs); NaN if no pair was tested."""
     tested = pairs[pairs["p_value"].notna()]
     floor = math.nan
     for _method, sel in tested.groupby("method", sort=False):
         for n, m in set(zip(sel["n"], sel["n_reference"])):
-            apart = mannwhitneyu(np.arange(n), np.arange(n, n + m), alternative="two-sided")
-            floor = np.fmin(floor, min(1.0, float(apart.pvalue) * len(sel)))
+            n, m = int(n), int(m)
+            distinct = (np.arange(n, dtype=float), np.arange(n, n + m, dtype=float))
+            tied = (np.zeros(n), np.ones(m))
+            p, _, _ = rank_sum_tests([distinct, tied])
+            floor = np.fmin(floor, min(1.0, float(p.min()) * len(sel)))
     return float(floor)
 
 

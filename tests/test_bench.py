@@ -92,4 +92,5 @@ def test_side_by_side_processes_report_both_thread_settings():
     (row,) = b.rows
     assert row.id == "vector_side_by_side" and row.result == "INFO"
     assert row.value > 0 and row.baseline > 0 and row.ratio == row.value / row.baseline
-    assert row.repeats.startswith(f"{b.settings.cores}: ")  # one rate per process
+    rates = b.settings.cores * b.settings.fresh_repeats  # one per process and round
+    assert row.repeats.startswith(f"{rates}: ")

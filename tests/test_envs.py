@@ -453,8 +453,17 @@ def test_vector_env_masked_reset_infos_and_a_changed_scenario_attribute_match_sy
     _, info_s = sync.reset(options={"reset_mask": mask.copy(), "scenario": "weak"})
     assert_same_infos(info_n, info_s)  # only the episodes reset have infos
     # autoreset restarts into the env's scenario attribute, read when the episode restarts
-    native.unwrapped.scenario = "heavy-tall"
+    native.set_attr("scenario", ["heavy-tall"] * n)
     sync.set_attr("scenario", "heavy-tall")
+    assert native.get_attr("scenario") == sync.get_attr("scenario")
+    assert native.get_attr("current_scenario") == sync.get_attr("current_scenario")
+    with pytest.raises(ValueError, match="share one scenario"):
+        native.set_attr("scenario", ["weak"] + ["nominal"] * (n - 1))
+    with pytest.raises(ValueError, match="only 'scenario'"):
+        native.set_attr("per_joint", True)
+    with pytest.raises(ValueError, match="unknown scenario 'nope'"):
+        native.set_attr("scenario", "nope")
+    assert native.scenario == "heavy-tall"
     rng = np.random.default_rng(2)
     restarted = set()
     for _ in range(300):
@@ -488,6 +497,46 @@ def test_vector_env_info_masks_are_read_only_and_cannot_change_the_autoreset():
         infos["_scenario"][:] = True
     assert list(infos["scenario"][mask]) == ["nominal"] * int(mask.sum())
     assert all(name is None for name in infos["scenario"][~mask])
+
+
+def test_every_kind_of_step_runs_one_compiled_kernel():
+    # numba compiles a kernel once per argument type, and a read-only mask is another type: a
+    # second signature of env_step would be a second compile (~15 s with a cold cache)
+    from exo_env import dynamics
+
+    vec = ExoAdmittanceVectorEnv(20)  # (more than one block: the threaded path)
+    vec.reset(seed=0)
+    rng = np.random.default_rng(1)
+    ended = 0
+    for _ in range(150):  # wild actions: episodes fail and restart
+        _, _, terminated, truncated, _ = vec.step(rng.uniform(-1, 1, (20, 3)))
+        ended += int((terminated | truncated).sum())
+    mask = np.zeros(20, dtype=bool)
+    mask[3] = True
+    vec.reset(options={"reset_mask": mask, "scenario": "weak"})
+    for _ in range(5):
+        vec.step(np.zeros((20, 3), np.float32))
+    single = gym.make("exo_env:ExoAdmittance-v0")
+    single.reset(seed=0)
+    single.step(single.action_space.sample())
+    assert ended > 0
+    assert len(dynamics.env_step.signatures) == 1, dynamics.env_step.signatures
+
+
+def test_a_scenario_that_fails_to_load_leaves_the_slot_counts_as_they_were(monkeypatch):
+    from exo_env import envs
+
+    env = ExoAdmittanceVectorEnv(3)
+    env.reset(seed=0)
+    before = list(env._ep._users)
+
+    def broken(*args, **kwargs):
+        raise RuntimeError("cannot pack")
+
+    monkeypatch.setattr(envs, "PackedScenarios", broken)
+    with pytest.raises(RuntimeError, match="cannot pack"):
+        env.reset(options={"scenario": "weak"})
+    assert env._ep._users == before == [3]
 
 
 def test_vector_env_shares_packed_scenarios():

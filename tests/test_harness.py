@@ -243,6 +243,29 @@ def test_a_name_lookup_that_hangs_is_given_up_after_the_probe_timeout(monkeypatc
         release.set()
 
 
+def test_within_gives_up_with_the_builtin_timeout_and_closes_what_comes_too_late():
+    done = threading.Event()
+
+    class Late:
+        closed = False
+
+        def close(self):
+            Late.closed = True
+            done.set()
+
+    def slow():
+        time.sleep(0.3)
+        return Late()
+
+    with pytest.raises(TimeoutError, match="no result within 0.05 s") as caught:
+        executors._within(0.05, slow)
+    assert type(caught.value) is TimeoutError  # (futures' own before Python 3.11)
+    assert done.wait(5) and Late.closed
+    assert executors._within(5, lambda: 42) == 42
+    with pytest.raises(ConnectionRefusedError):
+        executors._within(5, socket.create_connection, ("127.0.0.1", 1))
+
+
 def test_the_dask_executor_without_distributed_says_what_to_install(monkeypatch):
     monkeypatch.setitem(sys.modules, "distributed", None)  # (import distributed fails)
     with pytest.raises(executors.ExecutorUnavailable, match=r"pip install "
@@ -353,12 +376,14 @@ def test_methods_flag_says_when_it_adds_the_reference_and_a_stored_study_shows_n
     args = ["run", str(path), "--out", str(out), "--problems", "F1", "--runs", "1"]
     assert cli.main([*args, "--methods", "pso"]) == 0
     err = capsys.readouterr().err
-    assert "--methods: izoa runs too, as the study's reference" in err
+    assert "--methods: added izoa, the study's reference" in err
     assert "2/2" in err  # the progress bar (stderr is not a terminal here)
-    assert cli.main([*args, "--methods", "izoa,pso"]) == 0  # every run stored: no bar
+    assert cli.main([*args, "--methods", "pso"]) == 0  # every run stored: no bar
     captured = capsys.readouterr()
     assert "(2 already stored, 0 run now" in captured.out
-    assert "runs too" not in captured.err and "2/2" not in captured.err
+    assert "--methods: added izoa" in captured.err and "2/2" not in captured.err
+    assert cli.main([*args, "--methods", "izoa,pso"]) == 0  # the reference named: no notice
+    assert "--methods: added" not in capsys.readouterr().err
 
 
 def test_a_module_that_fails_at_import_is_refused_when_the_study_is_checked(
@@ -822,7 +847,10 @@ def test_ctrl_c_of_a_local_dask_run_prints_one_message_and_no_worker_traceback(t
 def test_a_lost_result_is_not_reported_as_a_scheduler_error(caplog):
     # a worker that dies holding a finished run's result: the scheduler logs an ERROR while the
     # client has the run computed again; the LocalCluster's scheduler runs in this process
-    pytest.importorskip("distributed")
+    distributed = pytest.importorskip("distributed")
+    import inspect
+
+    assert "Couldn't gather keys" in inspect.getsource(distributed.scheduler)  # (its wording)
     scheduler_log = logging.getLogger("distributed.scheduler")
     with executors.make("dask", workers=1) as runner_:
         runner_._connect()  # (the LocalCluster starts, as for the first runs)
@@ -1197,23 +1225,37 @@ def test_pairwise_statistics_against_scipy_and_statsmodels():
     assert wtl.iloc[0][["wins", "ties", "losses"]].tolist() == [1, 1, 1]
 
 
-@pytest.mark.parametrize("runs, floor", [(2, 3 * (2 / 6)), (3, 3 * (2 / 20)), (6, 3 * (2 / 924))])
-def test_the_smallest_attainable_holm_p_is_that_of_samples_wholly_apart(runs, floor):
-    # two-sided exact rank-sum: samples of n and n wholly apart give p = 2 / C(2n, n); Holm
-    # multiplies the smallest of a method's 3 tests by 3
-    rows = [{"problem": p, "method": m, "run": r, "best": (10.0 if m == "m" else 0.0) + r}
-            for p in ("P1", "P2", "P3") for m in ("ref", "m") for r in range(runs)]
-    pairs = stats.pairwise(pd.DataFrame(rows), "ref")
-    assert stats.smallest_holm_p(pairs) == pytest.approx(min(1.0, floor))
-    assert pairs["p_holm"].min() == pytest.approx(min(1.0, floor))  # these samples attain it
-    assert (pairs["mark"] == "-").all() == (floor < stats.ALPHA)
+@pytest.mark.parametrize("runs", [2, 3, 4, 6])
+def test_no_samples_of_these_sizes_go_below_the_smallest_attainable_holm_p(runs):
+    def pairs_of(method, reference):  # three problems with the same samples: Holm's factor 3
+        rows = [{"problem": p, "method": m, "run": r, "best": v}
+                for p in ("P1", "P2", "P3")
+                for m, values in (("ref", reference), ("m", method))
+                for r, v in enumerate(values)]
+        return stats.pairwise(pd.DataFrame(rows), "ref")
+
+    floor = stats.smallest_holm_p(pairs_of(np.arange(runs) + 0.5, np.arange(runs)))
+    # attained, by samples wholly apart (with ties for the smaller sizes: 2 runs, 0.58 < 1)
+    apart = min(pairs_of(np.arange(runs) + runs, np.arange(runs))["p_holm"].min(),
+                pairs_of(np.ones(runs), np.zeros(runs))["p_holm"].min())
+    assert floor == pytest.approx(apart)
+    # and no samples of these sizes go lower: a few values (ties) or distinct ones
+    rng = np.random.default_rng(runs)
+    for _ in range(100):
+        levels = int(rng.integers(2, 8))
+        a, b = rng.integers(0, levels, (2, runs)).astype(float)
+        if rng.random() < 0.5:
+            a, b = a + rng.random(runs), b + rng.random(runs)
+        assert pairs_of(a, b)["p_holm"].min() >= floor * (1 - 1e-12)
+    if floor < stats.ALPHA:  # and then some samples are marked
+        assert (pairs_of(np.ones(runs), np.zeros(runs))["mark"] == "-").all()
 
 
 def test_a_study_with_too_few_runs_for_any_mark_says_so_in_its_report(tmp_path):
     path, out = write_study(tmp_path, "few", SMALL), tmp_path / "out"
     assert run_cli(str(path), "--out", str(out), "--runs", "2") == 0
     text = (out / "report.md").read_text()
-    assert "With 2 runs per method, no mark can be + or −" in text and "is 0.67" in text
+    assert "With 2 runs per method, no mark can be + or −" in text and "is 0.39" in text
     assert run_cli(str(path), "--out", str(out), "--runs", "5") == 0  # 2/252 · 2 problems
     assert "no mark can be" not in (out / "report.md").read_text()
 
