@@ -420,29 +420,26 @@ def bench_vector(b: Bench) -> None:
 
 
 #: One of the processes of :func:`_bench_side_by_side`: the native vector env, warmed up, then
-#: (on "go" from stdin, so that all of them start together) timed over its first ``steps``
-#: steps, and run as many more, so that the others are still running while it is timed;
-#: prints env-steps/s.
+#: (on "go" from stdin, so that all of them start together) stepped for ``seconds``, all of
+#: them at once, whatever their speed; prints env-steps/s.
 _SIDE_BY_SIDE = """\
 import sys, time
 import numpy as np
 from exo_env.envs import ExoAdmittanceVectorEnv
-n, steps = int(sys.argv[1]), int(sys.argv[2])
+n, seconds = int(sys.argv[1]), float(sys.argv[2])
 env = ExoAdmittanceVectorEnv(n)
-actions = np.random.default_rng(0).uniform(-1, 1, (steps, n, 3)).astype(np.float32)
+actions = np.random.default_rng(0).uniform(-1, 1, (1000, n, 3)).astype(np.float32)
 env.reset(seed=0)
 for a in actions[:50]:
     env.step(a)
 print("ready", flush=True)
 sys.stdin.readline()
 env.reset(seed=0)
-start = time.perf_counter()
-for a in actions:
-    env.step(a)
-rate = n * steps / (time.perf_counter() - start)
-for a in actions:
-    env.step(a)
-print(rate, flush=True)
+steps, start = 0, time.perf_counter()
+while time.perf_counter() - start < seconds:
+    env.step(actions[steps % len(actions)])
+    steps += 1
+print(n * steps / (time.perf_counter() - start), flush=True)
 """
 
 
@@ -453,14 +450,14 @@ def _bench_side_by_side(b: Bench) -> None:
     s = b.settings
     if s.cores < 2:
         return
-    steps = s.vec_steps
+    seconds = 0.2 if s.quick else 1.0
 
     def together(threads: int | None) -> list[float]:
         env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
         if threads is not None:
             env["NUMBA_NUM_THREADS"] = str(threads)
         procs = [subprocess.Popen([sys.executable, "-c", _SIDE_BY_SIDE, str(s.vec_envs),
-                                   str(steps)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                   str(seconds)], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
                                   stderr=subprocess.PIPE, text=True, env=env)
                  for _ in range(s.cores)]
         for proc in procs:
@@ -487,9 +484,8 @@ def _bench_side_by_side(b: Bench) -> None:
               "env-steps/s", every, f"each process on numba's {s.cores} threads", one / every,
               "", "INFO", _spread(runs["one"]),
               f"{s.cores} processes (one per core) started together, {s.vec_envs} envs, "
-              f"each timed over its first {steps} of {2 * steps} steps, seeded random "
-              f"actions; median over the processes of {s.fresh_repeats} rounds of each "
-              "setting"))
+              f"each stepped for {seconds:g} s (autoreset), seeded random actions; median "
+              f"over the processes of {s.fresh_repeats} rounds of each setting"))
 
 
 def _bench_sb3_vec_env(b: Bench) -> None:
