@@ -648,18 +648,19 @@ def _advance_block(episodes, x, k, status, n_sub, adm, sp, tables, scen, active,
             _record(trace, lane_k[0], bp[DT * L], bx, k1, ref_start)
         _rk4_lanes(bx, bdt, ref_mid, ref_end, bp, active, k1, k2, k3, k4, xt, n)
         _unstable_lanes(bx, bp, bacc, n, failed)
+        leaving = False
         for i in range(n):  # the fitness so far: J (capped), or the penalty J_CAP · (2 − t/T)
             lane_k[i] += 1
             dt, cap = bp[DT * L + i], bp[J_CAP * L + i]
             t = lane_k[i] * dt
-            if failed[i]:
-                bacc[M_J * L + i] = cap * (2.0 - t / (bp[N_STEPS * L + i] * dt))
-            else:
-                bacc[M_J * L + i] = min(bx[X_COST * L + i], cap)
+            penalty = cap * (2.0 - t / (bp[N_STEPS * L + i] * dt))  # (both: no branch)
+            bacc[M_J * L + i] = penalty if failed[i] else min(bx[X_COST * L + i], cap)
             bacc[M_T_END * L + i] = t
             base[i] += 2 * N_REF
-        for j in range(N_REF * L):
-            ref_start[j] = ref_end[j]
+            leaving |= failed[i] | (lane_k[i] >= lane_stop[i])
+        ref_start, ref_end = ref_end, ref_start  # the next step starts where this one ended
+        if not leaving:
+            continue
         for i in range(n - 1, -1, -1):  # from the top, so that a lane moved down is done
             if not (failed[i] or lane_k[i] >= lane_stop[i]):
                 continue
