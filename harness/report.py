@@ -59,7 +59,8 @@ def build(folder: str | Path, map_async=None) -> Path:
         reference = "izoa" if "izoa" in methods else methods[0]
 
     usable, failed, refused = stats.split_runs(runs)
-    usable = stats.compared_values(usable)  # adds value / value_of: see harness.stats
+    ties_at_target = bool(settings.get("ties_at_target", True))
+    usable = stats.compared_values(usable, ties_at_target)  # adds value, value_of, ranked
     basis = stats.comparison_basis(usable)
     figures = folder / "figures"
     figures.mkdir(exist_ok=True)
@@ -82,7 +83,7 @@ def build(folder: str | Path, map_async=None) -> Path:
         "study": settings.get("name", folder.name), "runs": settings.get("runs", ""),
         "budget": _budgets_text(runs), "pop_size": settings.get("pop_size", ""),
         "seed": settings.get("seed", ""), "reference": reference,
-        "version": _first_text(runs["version"]), "commit": _first_text(runs["commit"]),
+        "version": _distinct_text(runs["version"]), "commit": _distinct_text(runs["commit"]),
     }
     board = stats.leaderboard(usable, wtl, fried, methods, reference, lb_settings)
 
@@ -235,11 +236,6 @@ def _budgets_text(runs: pd.DataFrame) -> str:
     return "; ".join(f"{p}={b}" for p, b in budgets.items())
 
 
-def _first_text(series: pd.Series) -> str:
-    values = [str(v) for v in series.dropna() if str(v)]
-    return values[0] if values else ""
-
-
 def _distinct_text(series: pd.Series) -> str:
     """The distinct non-empty values, in order of first appearance, comma-separated (the
     versions or commits that the stored runs were made with)."""
@@ -333,6 +329,15 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
             f"(`{reference}`): **+** significantly better, **−** significantly worse, **=** no "
             "significant difference (two-sided Wilcoxon rank-sum, Holm-corrected across problems, "
             "α = 0.05).", ""]
+    targets = sorted(set(usable.loc[usable["target"].astype(float).notna(), "problem"]),
+                     key=problems.index) if "target" in usable else []
+    if targets and settings.get("ties_at_target", True):
+        out += ["Values below the target tie: the marks and ranks count a run's value at or "
+                "below its target (f_opt + 1e-8) as the target itself, so methods whose runs all "
+                "solved a problem tie, however far below the target each went (the table's "
+                "means and stds are of the values themselves; the study file's "
+                f"`ties_at_target = false` turns this off). Problems with a target: "
+                f"{', '.join(targets)}.", ""]
     floor = stats.smallest_holm_p(pairs)
     if floor >= stats.ALPHA and (pairs["mark"].isin(["=", "n/a"])).all():
         out += [f"With {_run_counts(pairs)} runs per method, no mark can be + or −: the smallest "
@@ -379,10 +384,16 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
 
     out += ["## Ranking", ""]
     if not math.isnan(fried["p_value"]):
+        tied = "; tied at the target, as the marks" if targets and settings.get(
+            "ties_at_target", True) else ""
         out += [f"Friedman test over {len(fried['problems'])} problems on the mean values of "
-                "the table above (noise-free on noisy problems): "
-                f"χ² = {fmt(fried['statistic'])}, p = {fmt(fried['p_value'])}. Post-hoc: Nemenyi.",
-                ""]
+                f"the table above (noise-free on noisy problems{tied}): "
+                f"χ² = {fmt(fried['statistic'])}, p = {fmt(fried['p_value'])}; Iman–Davenport "
+                f"F = {fmt(fried['iman_davenport'])}, p = {fmt(fried['iman_davenport_p'])}. "
+                "Post-hoc: Nemenyi.", ""]
+        if not fried["p_value"] < stats.ALPHA:
+            out[-2] += (" The Friedman test finds no significant difference at α = 0.05, so the "
+                        "post-hoc comparisons below are not evidence of one.")
     elif fried["note"]:
         out += [f"Friedman test: not computed ({fried['note']}).", ""]
     rows = [[str(r["position"]), r["method"], fmt(r["avg_rank"]),
@@ -438,7 +449,8 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
             "on deterministic problems).",
             "- `summary.csv` (`value_of` names the value its mean ... worst describe; "
             "`noisy_mean` ... `noisy_worst` are those of the noisy best on noisy problems), "
-            "`tests.csv` (section column: pairwise, wtl, friedman, rank, posthoc), "
+            "`tests.csv` (section column: pairwise, wtl, friedman, iman_davenport, rank, "
+            "posthoc), "
             "`leaderboard.csv`" + (", `paper_table2.csv`" if table2 is not None else "")
             + ".",
             "- Rebuild with `python -m harness report DIR` (DIR: this folder); export for "

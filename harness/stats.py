@@ -10,6 +10,13 @@ Definitions (also printed in report.md):
   draw, so ranking methods on it ranks their luck. A noisy problem some of whose usable runs
   lack ``best_clean`` (stored by an older version) is compared on ``best`` for every run, so
   that one problem is never judged on two measures; :func:`comparison_basis` says so.
+- Values below the target tie. The tests and ranks below use the compared value floored at its
+  run's target (``ranked``): a value at or below the target (f_opt + 1e-8, where the optimum is
+  known) counts as the target itself, so that two methods whose runs all solved a problem tie,
+  however far below the target each went (1e-150 against 1e-130 is round-off, not a result; the
+  CEC benchmark reports count errors below 1e-8 as 0 for the same reason). A study turns this
+  off with ``ties_at_target = false``; problems without a target are compared as they are. The
+  summary statistics are those of the values themselves.
 - Per problem x method: mean, std (ddof = 1), best, median and worst of the compared values;
   on noisy problems also ``noisy_mean`` ... ``noisy_worst``, the same of the noisy ``best``
   (what the seed paper reports). The success rate (final best <= target) and, where a target
@@ -23,7 +30,7 @@ Definitions (also printed in report.md):
   A12 = P(method's value < reference's) + P(equal)/2, so A12 > 0.5 means the method is better;
   the mark is "+" (method significantly better than the reference), "-" (significantly worse) or
   "=" (no significant difference), at alpha = 0.05. W/T/L count the +, = and - of a method.
-- Friedman test over problems (blocks) on each method's mean compared value
+- Friedman test over problems (blocks) on each method's mean ``ranked`` value
   (``scipy.stats.friedmanchisquare``), average ranks (1 = best), and the Nemenyi post-hoc test
   (``scikit_posthocs.posthoc_nemenyi_friedman``). Only problems on which every method has usable
   runs take part.
@@ -69,8 +76,10 @@ def comparison_basis(usable: pd.DataFrame) -> pd.DataFrame:
     return basis.reset_index()[["problem", "noisy", "value_of", "missing_clean"]]
 
 
-def compared_values(usable: pd.DataFrame) -> pd.DataFrame:
-    """``usable`` with the columns ``value`` (the number compared) and ``value_of`` (its name).
+def compared_values(usable: pd.DataFrame, ties_at_target: bool = True) -> pd.DataFrame:
+    """``usable`` with the columns ``value`` (the number compared), ``value_of`` (its name) and
+    ``ranked`` (what the tests and ranks use: ``value``, or the run's ``target`` where the value
+    is at or below it and ``ties_at_target``; see the module docstring).
 
     Idempotent: a frame that already has ``value`` is returned as it is.
     """
@@ -79,7 +88,11 @@ def compared_values(usable: pd.DataFrame) -> pd.DataFrame:
     basis = comparison_basis(usable).set_index("problem")["value_of"]
     value_of = usable["problem"].map(basis).to_numpy()
     value = np.where(value_of == BEST_CLEAN, _floats(usable, BEST_CLEAN), _floats(usable, BEST))
-    return usable.assign(value=value, value_of=value_of)
+    ranked = value
+    if ties_at_target:
+        target = _floats(usable, "target")  # NaN where the problem has none
+        ranked = np.where(value <= target, target, value)
+    return usable.assign(value=value, value_of=value_of, ranked=ranked)
 
 
 def flag_column(series: pd.Series) -> np.ndarray:
@@ -158,17 +171,17 @@ def vargha_delaney(method: np.ndarray, reference: np.ndarray) -> float:
 
 def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.DataFrame:
     """Each method against the reference on each problem (rank-sum, Holm, A12, mark), on the
-    compared values (noise-free on noisy problems: :func:`compared_values`)."""
+    ``ranked`` values (noise-free on noisy problems, tied at the target: :func:`compared_values`)."""
     from statsmodels.stats.multitest import multipletests
 
     usable = compared_values(usable)
     rows, samples = [], []
     for problem, sel in usable.groupby("problem", sort=False):
-        ref = sel.loc[sel["method"] == reference, "value"].astype(float).to_numpy()
+        ref = sel.loc[sel["method"] == reference, "ranked"].astype(float).to_numpy()
         for method, group in sel.groupby("method", sort=False):
             if method == reference:
                 continue
-            values = group["value"].astype(float).to_numpy()
+            values = group["ranked"].astype(float).to_numpy()
             samples.append((values, ref))
             rows.append({"problem": problem, "method": method, "reference": reference,
                          "n": len(values), "n_reference": len(ref)})
@@ -289,13 +302,17 @@ def win_tie_loss(pairs: pd.DataFrame) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=["method", "wins", "ties", "losses"])
 
 
-def mean_matrix(usable: pd.DataFrame, methods: list[str] | None = None) -> pd.DataFrame:
-    """Problems x methods of mean compared values, complete rows only (the Friedman blocks)."""
-    values = compared_values(usable)
-    # np.mean, as in summary.csv (pandas' own mean sums in another order: the last digits differ)
-    means = values.groupby(["problem", "method"], sort=False)["value"].agg(
+def _means(values: pd.DataFrame, column: str) -> pd.Series:
+    """The mean of ``column`` per (problem, method), with np.mean, as summary.csv's (pandas' own
+    mean sums in another order: the last digits differ)."""
+    return values.groupby(["problem", "method"], sort=False)[column].agg(
         lambda v: float(np.mean(v.to_numpy(dtype=float))))
-    matrix = means.unstack("method")
+
+
+def mean_matrix(usable: pd.DataFrame, methods: list[str] | None = None) -> pd.DataFrame:
+    """Problems x methods of mean ``ranked`` values, complete rows only (the Friedman blocks)."""
+    values = compared_values(usable)
+    matrix = _means(values, "ranked").unstack("method")
     matrix = matrix.reindex(index=list(dict.fromkeys(values["problem"])),
                             columns=list(dict.fromkeys(values["method"])))
     if methods is not None:
@@ -309,6 +326,7 @@ def friedman(usable: pd.DataFrame, methods: list[str] | None = None) -> dict:
 
     matrix = mean_matrix(usable, methods)
     out = {"problems": list(matrix.index), "statistic": math.nan, "p_value": math.nan,
+           "iman_davenport": math.nan, "iman_davenport_p": math.nan,
            "ranks": pd.Series(dtype=float), "posthoc": pd.DataFrame(),
            "note": ""}
     if matrix.shape[1] < 2 or matrix.shape[0] < 1:
@@ -326,6 +344,8 @@ def friedman(usable: pd.DataFrame, methods: list[str] | None = None) -> dict:
     else:
         result = friedmanchisquare(*[matrix[c].to_numpy() for c in matrix.columns])
         out.update(statistic=float(result.statistic), p_value=float(result.pvalue))
+    out["iman_davenport"], out["iman_davenport_p"] = iman_davenport(
+        out["statistic"], *matrix.shape)
     import scikit_posthocs as sp
 
     posthoc = sp.posthoc_nemenyi_friedman(matrix.reset_index(drop=True))
@@ -334,13 +354,28 @@ def friedman(usable: pd.DataFrame, methods: list[str] | None = None) -> dict:
     return out
 
 
+def iman_davenport(chi2: float, n: int, k: int) -> tuple[float, float]:
+    """Iman and Davenport's F = (N − 1) χ² / (N (k − 1) − χ²) from Friedman's χ² over N
+    problems and k methods, and its p-value (F distribution, k − 1 and (k − 1)(N − 1) degrees
+    of freedom): less conservative than χ² with few problems (Demšar 2006, JMLR 7:1-30, sec.
+    3.2.2). χ² = N (k − 1), every problem ranking the methods alike, gives F = inf, p = 0."""
+    from scipy.stats import f as f_dist
+
+    room = n * (k - 1) - chi2
+    if room <= 0:
+        return math.inf, 0.0
+    statistic = (n - 1) * chi2 / room
+    return float(statistic), float(f_dist.sf(statistic, k - 1, (k - 1) * (n - 1)))
+
+
 def tests_table(pairs: pd.DataFrame, wtl: pd.DataFrame, fried: dict,
                 reference: str) -> pd.DataFrame:
     """Everything tests.csv holds, in one long table with a ``section`` column:
 
     ``pairwise`` (problem, method, statistic: the Mann-Whitney U of the method's values against
     the reference's, p_value, p_holm, a12, mark), ``wtl`` (method, wins/ties/losses
-    in ``value`` as "W/T/L"), ``friedman`` (statistic and p_value), ``rank`` (method, average
+    in ``value`` as "W/T/L"), ``friedman`` (statistic and p_value), ``iman_davenport`` (its F
+    and p_value: :func:`iman_davenport`), ``rank`` (method, average
     rank in ``value``) and ``posthoc`` (method vs other, Nemenyi p in ``p_value``).
     """
     rows = []
@@ -352,6 +387,8 @@ def tests_table(pairs: pd.DataFrame, wtl: pd.DataFrame, fried: dict,
     rows.append({"section": "friedman", "statistic": fried["statistic"],
                  "p_value": fried["p_value"], "n": len(fried["problems"]),
                  "value": fried["note"] or "problems: " + " ".join(fried["problems"])})
+    rows.append({"section": "iman_davenport", "statistic": fried["iman_davenport"],
+                 "p_value": fried["iman_davenport_p"], "n": len(fried["problems"])})
     for method, rank in fried["ranks"].items():
         rows.append({"section": "rank", "method": method, "value": rank})
     posthoc = fried["posthoc"]
@@ -369,15 +406,20 @@ def tests_table(pairs: pd.DataFrame, wtl: pd.DataFrame, fried: dict,
 
 def leaderboard(usable: pd.DataFrame, wtl: pd.DataFrame, fried: dict, methods: list[str],
                 reference: str, settings: dict) -> pd.DataFrame:
-    """Methods by Friedman average rank, with W/T/L, the mean compared value per problem
-    (``mean:<problem>``; noise-free on noisy problems) and the settings."""
-    means = compared_values(usable).pivot_table(
-        index="method", columns="problem", values="value", aggfunc="mean", sort=False)
+    """Methods by Friedman average rank (equal ranks share a position: 1, 2, 2, 4), with W/T/L,
+    the mean compared value per problem (``mean:<problem>``, as in summary.csv; noise-free on
+    noisy problems) and the settings."""
+    values = compared_values(usable)
+    means = _means(values, "value").unstack("problem").reindex(
+        columns=list(dict.fromkeys(values["problem"])))
     ranks = fried["ranks"]
     order = sorted(methods, key=lambda m: (ranks.get(m, math.inf), methods.index(m)))
     rows = []
-    for position, method in enumerate(order, start=1):
-        row = {"position": position, "method": method, "avg_rank": ranks.get(method, math.nan)}
+    for i, method in enumerate(order):
+        rank = ranks.get(method, math.nan)
+        tied = i > 0 and rank == ranks.get(order[i - 1], math.nan)  # (NaN never ties)
+        position = rows[-1]["position"] if tied else i + 1
+        row = {"position": position, "method": method, "avg_rank": rank}
         record = wtl[wtl["method"] == method]
         if method == reference:
             row.update(wins="", ties="", losses="", vs="reference")

@@ -25,6 +25,8 @@ path. Its fields::
 
     checkpoints_per_decade = 10 # optional: resolution of the stored best-so-far curves
     seed_table2 = false         # optional: add the seed paper's Table 2 beside ours in the report
+    ties_at_target = true       # optional: runs at or below the problem's target tie in the tests
+                                # and ranks, however far below it they went (harness.stats)
 
 ``methods``, ``problems``, ``runs`` and ``budget`` are required. Everything is checked before
 anything runs or is written: an unknown field, method, problem or option, a budget below the
@@ -53,7 +55,7 @@ STUDIES_DIR = Path(__file__).parent / "studies"
 
 REQUIRED = ("methods", "problems", "runs", "budget")
 OPTIONAL = ("description", "seed", "pop_size", "reference", "budgets", "options", "problem",
-            "checkpoints_per_decade", "seed_table2")
+            "checkpoints_per_decade", "seed_table2", "ties_at_target")
 DEFAULT_SEED = 2025
 DEFAULT_POP = 30
 DEFAULT_REFERENCE = "izoa"
@@ -81,6 +83,7 @@ class Study:
     custom_problems: dict[str, dict[str, Any]] = field(default_factory=dict)
     checkpoints_per_decade: int = 10
     seed_table2: bool = False
+    ties_at_target: bool = True
     source: str = ""
 
     def budget_for(self, problem: str) -> int:
@@ -94,7 +97,8 @@ class Study:
             "pop_size": self.pop_size, "reference": self.reference,
             "methods": list(self.methods), "problems": [p.to_dict() for p in self.problems],
             "options": self.options, "checkpoints_per_decade": self.checkpoints_per_decade,
-            "seed_table2": self.seed_table2, "source": self.source,
+            "seed_table2": self.seed_table2, "ties_at_target": self.ties_at_target,
+            "source": self.source,
         }
 
     def tasks(self) -> list[dict[str, Any]]:
@@ -251,6 +255,7 @@ def from_dict(data: dict[str, Any], *, name: str, source: str = "") -> Study:
         checkpoints_per_decade=_int(data.get("checkpoints_per_decade", 10), where,
                                     "checkpoints_per_decade", minimum=1),
         seed_table2=_bool(data.get("seed_table2", False), where, "seed_table2"),
+        ties_at_target=_bool(data.get("ties_at_target", True), where, "ties_at_target"),
         source=source,
     )
     names = _str_list(data["problems"], where, "problems")

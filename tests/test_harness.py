@@ -9,8 +9,10 @@ from __future__ import annotations
 
 import contextlib
 import json
+import math
 import logging
 import os
+import shutil
 import signal
 import socket
 import subprocess
@@ -1258,7 +1260,8 @@ def test_report_tables_hold_what_the_issue_lists(finished_study):
     assert {"mean", "std", "best", "median", "worst", "success_rate",
             "mean_evals_to_target"} <= set(summary.columns)
     tests = pd.read_csv(finished_study / "tests.csv")
-    assert set(tests["section"]) == {"pairwise", "wtl", "friedman", "rank", "posthoc"}
+    assert set(tests["section"]) == {"pairwise", "wtl", "friedman", "iman_davenport", "rank",
+                                     "posthoc"}
     pairwise = tests[tests["section"] == "pairwise"]
     assert len(pairwise) == 4 * 3 and set(pairwise["mark"]) <= {"+", "=", "-"}
     assert (pairwise["p_holm"] >= pairwise["p_value"] - 1e-15).all()
@@ -1412,6 +1415,88 @@ def test_friedman_on_a_consistent_strict_order_is_significant():
     assert fried["p_value"] == pytest.approx(expected.pvalue) and fried["p_value"] < 0.05
     frame["best"] = 0.0  # all tied: no evidence
     assert stats.friedman(frame, ["x", "y", "z"])["p_value"] == 1.0
+
+
+def _solved_runs(values_a, values_b, target=1e-8):
+    """Problem P (target 1e-8, both methods below it in every run) and Q (no target)."""
+    return pd.DataFrame([{"problem": p, "method": m, "run": r, "best": v, "target": t,
+                          "status": "ok", "evaluations": 10, "budget": 10, "evals_to_target": 5}
+                         for p, t in (("P", target), ("Q", math.nan))
+                         for m, values in (("ref", values_a), ("m", values_b))
+                         for r, v in enumerate(values)])
+
+
+def test_runs_below_the_target_tie_in_the_marks_and_ranks_unless_the_study_says_not():
+    # every run of both methods solved P (1e-150 against 1e-130: round-off, not a result)
+    runs = _solved_runs(1e-150 * np.arange(1, 9), 1e-130 * np.arange(1, 9))
+    values = stats.compared_values(runs)
+    solved = values["problem"] == "P"
+    assert (values.loc[solved, "ranked"] == 1e-8).all()
+    np.testing.assert_array_equal(values["value"], runs["best"])  # the summary's, as they are
+    np.testing.assert_array_equal(values.loc[~solved, "ranked"], runs.loc[~solved, "best"])
+    pairs = stats.pairwise(values, "ref").set_index("problem")
+    assert pairs.loc["P", "mark"] == "=" and pairs.loc["P", "a12"] == 0.5
+    assert pairs.loc["Q", "mark"] == "-"  # without a target the same values still differ
+    assert stats.mean_matrix(values, ["ref", "m"]).loc["P"].tolist() == [1e-8, 1e-8]
+    summary = stats.summary(values, runs).set_index(["problem", "method"])
+    assert summary.loc[("P", "m"), "mean"] == np.mean(1e-130 * np.arange(1, 9))
+
+    exact = stats.pairwise(stats.compared_values(runs, ties_at_target=False), "ref")
+    assert exact.set_index("problem").loc["P", "mark"] == "-"
+    # a run above the target is compared as it is: one method solving, the other not
+    runs.loc[(runs["problem"] == "P") & (runs["method"] == "m"), "best"] = 1e-3
+    assert stats.pairwise(runs, "ref").set_index("problem").loc["P", "mark"] == "-"
+
+
+def test_a_study_can_turn_the_ties_at_the_target_off(tmp_path):
+    path = write_study(tmp_path, "exact", SMALL + "ties_at_target = false\n")
+    assert study.load(str(path)).ties_at_target is False
+    assert study.load(str(write_study(tmp_path, "tied", SMALL))).ties_at_target is True
+    with pytest.raises(study.StudyError, match="ties_at_target"):
+        study.load(str(write_study(tmp_path, "bad", SMALL + 'ties_at_target = "no"\n')))
+
+
+def test_iman_davenport_from_friedmans_chi2():
+    from scipy.stats import f as f_dist
+
+    frame = pd.DataFrame([{"problem": p, "method": m, "run": 0, "best": v}
+                          for p, order in (("a", "xyz"), ("b", "xyz"), ("c", "yxz"), ("d", "xzy"))
+                          for v, m in enumerate(order)])
+    fried = stats.friedman(frame, ["x", "y", "z"])
+    n, k, chi2 = 4, 3, fried["statistic"]
+    statistic = (n - 1) * chi2 / (n * (k - 1) - chi2)  # Demšar 2006, eq. of sec. 3.2.2
+    assert fried["iman_davenport"] == pytest.approx(statistic)
+    assert fried["iman_davenport_p"] == pytest.approx(f_dist.sf(statistic, 2, 6))
+    assert fried["iman_davenport_p"] < fried["p_value"]  # less conservative than χ²
+    assert stats.iman_davenport(0.0, 4, 3) == (0.0, 1.0)
+    assert stats.iman_davenport(8.0, 4, 3) == (math.inf, 0.0)  # every problem alike
+
+
+def test_the_leaderboard_shares_positions_between_equal_ranks():
+    frame = pd.DataFrame([{"problem": p, "method": m, "run": 0, "best": v}
+                          for p, values in (("a", (0.0, 1.0, 2.0, 3.0)), ("b", (0.0, 2.0, 1.0, 3.0)))
+                          for m, v in zip("wxyz", values)])
+    methods = ["w", "x", "y", "z"]
+    fried = stats.friedman(frame, methods)
+    pairs = stats.pairwise(frame, "w")
+    board = stats.leaderboard(frame, stats.win_tie_loss(pairs), fried, methods, "w", {})
+    assert board["method"].tolist() == methods
+    assert board["position"].tolist() == [1, 2, 2, 4]  # x and y: average rank 2.5 each
+    assert board.loc[board["method"] == "y", "mean:a"].item() == 2.0
+
+
+def test_the_leaderboard_lists_every_commit_its_runs_were_made_at(finished_study, tmp_path):
+    copy = tmp_path / "copy"
+    shutil.copytree(finished_study, copy)
+    lines = (copy / "runs.jsonl").read_text().splitlines()
+    record = json.loads(lines[-1])
+    first = json.loads(lines[0])["commit"]
+    record["commit"] = "0123456789ab"
+    lines[-1] = json.dumps(record)
+    (copy / "runs.jsonl").write_text("\n".join(lines) + "\n")
+    assert cli.main(["report", str(copy)]) == 0
+    board = pd.read_csv(copy / "leaderboard.csv", dtype=str)
+    assert set(board["commit"]) == {f"{first}, 0123456789ab"}
 
 
 def test_iohprofiler_export_matches_the_format_ioh_writes(finished_study, tmp_path):

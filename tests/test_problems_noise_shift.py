@@ -610,6 +610,11 @@ def test_the_leaderboards_means_are_summarys_to_the_last_digit():
     assert matrix.loc["D", "ref"] == summary[("D", "ref")] == np.mean([1e16, 1.0, -1e16])
     assert matrix.loc["D", "m"] == summary[("D", "m")]
     assert list(matrix.columns) == ["ref", "m"]
+    fried = stats.friedman(runs, ["ref", "m"])
+    board = stats.leaderboard(runs, stats.win_tie_loss(stats.pairwise(runs, "ref")), fried,
+                              ["ref", "m"], "ref", {}).set_index("method")
+    assert board.loc["ref", "mean:D"] == summary[("D", "ref")]
+    assert board.loc["m", "mean:D"] == summary[("D", "m")]
 
 
 def test_summary_budgets_are_integers_as_in_runs_csv():
