@@ -26,6 +26,7 @@ policy's action as parameters.
 from __future__ import annotations
 
 import math
+import numbers
 from typing import Any
 
 import gymnasium as gym
@@ -41,6 +42,7 @@ from .params import Scenario, Weights
 from .scenarios import get_scenario, sample_scenario
 from .task import (
     METRIC_NAMES,
+    joint_flag,
     metrics_from_accumulators,
     parameter_box,
     parameter_names,
@@ -108,6 +110,17 @@ _OBS_HIGH = np.array([math.pi, math.pi, 50.0, 50.0, 2 * math.pi, 2 * math.pi,
 def _observation_space(dim):
     high = np.concatenate([_OBS_HIGH, np.ones(dim)]).astype(np.float32)
     return spaces.Box(-high, high, dtype=np.float32)
+
+
+def _reset_options(options, allowed=("scenario",)) -> dict:
+    """``reset``'s options as a new dict, refusing keys the environment does not know (a typo
+    such as "scenaro" would otherwise reset into the default scenario without a word)."""
+    options = dict(options or {})
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise ValueError(f"unknown reset option(s) {unknown}; this environment takes "
+                         f"{list(allowed)}")
+    return options
 
 
 def _resolve(choice, rng) -> Scenario:
@@ -257,7 +270,9 @@ class _Episodes:
         if a.shape != (self.n, self.dim) and not (self.n == 1 and a.shape == (self.dim,)):
             shape = f"({self.dim},)" if self.n == 1 else f"({self.n}, {self.dim})"
             raise ValueError(f"actions must have shape {shape}, got {a.shape}")
-        return a.reshape(self.n, self.dim)
+        # C-contiguous and writeable, as the kernels were compiled for: a transposed, strided
+        # or broadcast (read-only) array is another numba type, which would compile anew (~15 s)
+        return np.require(a.reshape(self.n, self.dim), requirements=("C", "W"))
 
     def actions(self, actions) -> np.ndarray:
         """The actions (n, d) as float64, checked: a non-finite action of a running episode
@@ -370,15 +385,15 @@ def _configure(env, scenario, per_joint, weights, bounds, control_dt, render_mod
     weights = Weights() if weights is None else weights
     if not isinstance(weights, Weights):
         raise TypeError(f"weights must be exo_env.Weights, got {type(weights).__name__}")
-    if not (isinstance(control_dt, (int, float)) and math.isfinite(control_dt)
-            and control_dt > 0):
+    if not (isinstance(control_dt, numbers.Real) and not isinstance(control_dt, (bool, np.bool_))
+            and math.isfinite(control_dt) and control_dt > 0):
         raise ValueError(f"control_dt must be a positive number of seconds, got {control_dt!r}")
     modes = env.metadata["render_modes"]
     if render_mode is not None and render_mode not in modes:
         raise ValueError(f"render_mode must be None or one of {modes}, got {render_mode!r}")
     env.weights = weights
     env.scenario = scenario
-    env.per_joint = bool(per_joint)
+    env.per_joint = joint_flag(per_joint)
     env.bounds = parameter_box(bounds, env.per_joint)
     env.names = parameter_names(env.per_joint)
     env.dim = len(env.names)
@@ -524,8 +539,8 @@ class ExoAdmittanceEnv(_ScenarioChoice, gym.Env):
         self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        choice = _reset_options(options).get("scenario", self.scenario)
         super().reset(seed=seed)
-        choice = (options or {}).get("scenario", self.scenario)
         self._ep.start(0, _resolve(choice, self.np_random))
         if self.render_mode == "human":
             self.render()
@@ -640,6 +655,7 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None):
         n = self.num_envs
+        options = _reset_options(options, ("scenario", "reset_mask"))  # (before any seeding)
         if seed is None:
             seeds = [None] * n
         elif isinstance(seed, (int, np.integer)):
@@ -650,7 +666,6 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
             if len(seeds) != n:
                 raise ValueError(
                     f"a list of seeds must have num_envs={n} entries, got {len(seeds)}")
-        options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if mask is None:
             mask = np.ones(n, dtype=bool)
@@ -796,8 +811,8 @@ class ExoAdmittanceTuningEnv(_ScenarioChoice, gym.Env):
         self._renderer = None
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        choice = _reset_options(options).get("scenario", self.scenario)
         super().reset(seed=seed)
-        choice = (options or {}).get("scenario", self.scenario)
         scenario = _resolve(choice, self.np_random)
         if self._ep is None or self._ep.control_dt != scenario.sim.dt:
             # advanced by a whole episode at once (step), so its "control step" is one dt

@@ -32,6 +32,14 @@ PARAM_NAMES = ("M_d", "B_d", "K_d")
 JOINTS = ("hip", "knee")
 
 
+def joint_flag(per_joint) -> bool:
+    """``per_joint`` checked: True or False (numpy's too), not any value with a truth value (the
+    string "no" would otherwise give the 6-D task)."""
+    if not isinstance(per_joint, (bool, np.bool_)):
+        raise TypeError(f"per_joint must be True or False, got {per_joint!r}")
+    return bool(per_joint)
+
+
 def parameter_box(bounds=None, per_joint: bool = False) -> np.ndarray:
     """The (d, 2) search box from a (3, 2) one (rows M_d, B_d, K_d; default the seed's),
     repeated for hip and knee when ``per_joint``."""
@@ -156,7 +164,7 @@ class AdmittanceTask:
             raise ValueError(f"scenario must be a name, a Scenario or a non-empty sequence of "
                              f"them, got {scenario!r}")
         self.scenarios = tuple(scenarios)
-        self.per_joint = bool(per_joint)
+        self.per_joint = joint_flag(per_joint)
         self.weights = weights if weights is not None else Weights()
         if not isinstance(self.weights, Weights):
             raise TypeError(f"weights must be exo_env.Weights, got {type(self.weights).__name__}")

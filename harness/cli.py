@@ -132,6 +132,9 @@ def _run(args: argparse.Namespace) -> int:
                          f"valid choices with --scheduler: dask")
         executor = "dask"
     executor = executor or "process"
+    for flag, values in (("--methods", args.methods), ("--problems", args.problems)):
+        if values is not None and not _names(values):  # (an empty shell variable, say)
+            return _fail(f"{flag} names nothing; leave it out to run the study's own selection")
     try:
         study = study_mod.load(args.study)
         study = study_mod.override(study, methods=_names(args.methods),

@@ -19,13 +19,22 @@ Rewards are standardised with the running mean and standard deviation of the val
 (and clipped to +-5) so that one set of hyperparameters copes with objectives from 1e-300 to 1e5;
 this is a monotone per-batch transformation and does not change what "better" means.
 ``torch.set_num_threads(1)`` is set for the run (and restored) so runs are deterministic and do not
-oversubscribe the cores the executors already fill with one run each.
+oversubscribe the cores the executors already fill with one run each. SB3 seeds process-wide
+generators (numpy's legacy one, ``random``, torch's) and draws its mini-batches from numpy's, so
+two PPO runs in threads of one process (a Dask worker with several threads) would interleave
+their draws: a lock lets one PPO run at a time per process, and each gives the result it gives
+alone.
+
+A budget below one rollout (``n_envs * n_steps``, 128 evaluations by default) trains nothing:
+every evaluation is then a draw from the initial policy, a Gaussian around the box's centre.
 """
 
 from __future__ import annotations
 
 import functools
 import math
+import numbers
+import threading
 from typing import Any
 
 import numpy as np
@@ -60,6 +69,29 @@ def check_options(options: dict[str, Any]) -> None:
     if settings["n_envs"] * settings["n_steps"] < 2:
         raise MethodError("method 'ppo': n_envs * n_steps must be at least 2")
 
+    def real(key: str, lowest: float, strict: bool) -> None:
+        v = settings[key]
+        ok = isinstance(v, numbers.Real) and not isinstance(v, bool) and math.isfinite(v)
+        if not ok or (v <= lowest if strict else v < lowest):
+            bound = f"{'above' if strict else 'at least'} {lowest:g}" if lowest > -math.inf \
+                else "finite"
+            raise MethodError(f"method 'ppo': option {key!r} must be a number {bound}, "
+                              f"got {v!r}")
+
+    real("learning_rate", 0.0, strict=True)
+    real("clip_range", 0.0, strict=True)
+    real("ent_coef", 0.0, strict=False)
+    real("log_std_init", -math.inf, strict=True)
+    arch = settings["net_arch"]
+    if not (isinstance(arch, (list, tuple)) and all(
+            isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in arch)):
+        raise MethodError(f"method 'ppo': option 'net_arch' must be a list of positive layer "
+                          f"widths, such as [64, 64], got {arch!r}")
+
+
+#: One PPO run at a time per process: SB3 seeds and draws from process-wide generators.
+_PROCESS_RNG = threading.Lock()
+
 
 def optimise(log, bounds: np.ndarray, *, budget: int, seed: int, options: dict[str, Any]) -> None:
     """Spend exactly ``budget`` evaluations of ``log`` on PPO's search over ``bounds``."""
@@ -74,34 +106,35 @@ def optimise(log, bounds: np.ndarray, *, budget: int, seed: int, options: dict[s
     batch = batch if batch > 1 else rollout
 
     env = box_bandit_env(log, np.asarray(bounds, dtype=float), settings["n_envs"])
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    try:
-        model = PPO(
-            "MlpPolicy",
-            env,
-            n_steps=settings["n_steps"],
-            batch_size=batch,
-            n_epochs=settings["n_epochs"],
-            learning_rate=settings["learning_rate"],
-            ent_coef=settings["ent_coef"],
-            clip_range=settings["clip_range"],
-            gamma=0.0,  # one-step episodes: there is no future to discount
-            policy_kwargs={"net_arch": list(settings["net_arch"]),
-                           "log_std_init": settings["log_std_init"]},
-            seed=seed % 2**32,  # SB3 seeds numpy's legacy generator, which takes 32 bits
-            device="cpu",
-            verbose=0,
-        )
-        if n_updates:
-            model.learn(total_timesteps=n_updates * rollout)
-        remaining = budget - log.evaluations
-        if remaining > 0:
-            obs = np.zeros((remaining, 1), dtype=np.float32)
-            actions, _ = model.predict(obs, deterministic=False)
-            log(env.to_box(actions))
-    finally:
-        torch.set_num_threads(threads)
+    with _PROCESS_RNG:  # (held to the end: the final policy's samples draw from torch's)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)
+        try:
+            model = PPO(
+                "MlpPolicy",
+                env,
+                n_steps=settings["n_steps"],
+                batch_size=batch,
+                n_epochs=settings["n_epochs"],
+                learning_rate=settings["learning_rate"],
+                ent_coef=settings["ent_coef"],
+                clip_range=settings["clip_range"],
+                gamma=0.0,  # one-step episodes: there is no future to discount
+                policy_kwargs={"net_arch": list(settings["net_arch"]),
+                               "log_std_init": settings["log_std_init"]},
+                seed=seed % 2**32,  # SB3 seeds numpy's legacy generator, which takes 32 bits
+                device="cpu",
+                verbose=0,
+            )
+            if n_updates:
+                model.learn(total_timesteps=n_updates * rollout)
+            remaining = budget - log.evaluations
+            if remaining > 0:
+                obs = np.zeros((remaining, 1), dtype=np.float32)
+                actions, _ = model.predict(obs, deterministic=False)
+                log(env.to_box(actions))
+        finally:
+            torch.set_num_threads(threads)
     if log.evaluations != budget:
         raise AssertionError(f"ppo used {log.evaluations} evaluations, budget {budget}")
 

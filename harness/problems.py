@@ -281,6 +281,10 @@ def check(spec: ProblemSpec) -> ProblemSpec:
                                    "shift = true or rotate = true")
     elif spec.kind == "exo":
         scenarios = opts.get("scenario", "nominal")
+        if not (isinstance(scenarios, str) or (isinstance(scenarios, list)
+                                               and all(isinstance(s, str) for s in scenarios))):
+            raise ProblemError(f"{where}: field 'scenario' must be a scenario name or a list of "
+                               f"them, got {scenarios!r}")
         names = [scenarios] if isinstance(scenarios, str) else list(scenarios)
         valid = _scenario_names()
         for s in names:
@@ -315,10 +319,15 @@ def check(spec: ProblemSpec) -> ProblemSpec:
         if not isinstance(opts.get("vectorized", True), bool):
             raise ProblemError(f"{where}: field 'vectorized' must be true or false, "
                                f"got {opts['vectorized']!r}")
-        bounds = np.asarray(opts.get("bounds", []), dtype=float)
-        if bounds.ndim != 2 or bounds.shape[1] != 2 or not np.all(bounds[:, 0] < bounds[:, 1]):
-            raise ProblemError(
-                f"{where}: field 'bounds' must be [[low, high], ...] with low < high")
+        message = (f"{where}: field 'bounds' must be [[low, high], ...] of finite numbers with "
+                   f"low < high, got {opts.get('bounds')!r}")
+        try:
+            bounds = np.asarray(opts.get("bounds", []), dtype=float)
+        except (TypeError, ValueError):  # (strings, ragged rows)
+            raise ProblemError(message) from None
+        if (bounds.ndim != 2 or bounds.shape[1] != 2 or not np.isfinite(bounds).all()
+                or not np.all(bounds[:, 0] < bounds[:, 1])):
+            raise ProblemError(message)
     return spec
 
 

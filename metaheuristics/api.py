@@ -77,8 +77,11 @@ def minimize(
     ----------
     fun : callable
         ``fun(x)`` with x of shape (d,) returning a real number; with ``vectorized=True``,
-        ``fun(X)`` with X of shape (k, d) returning k values. NaN counts as +inf; a value that
-        is not a real number raises ``TypeError``.
+        ``fun(X)`` with X of shape (k, d), one point per row as :meth:`ask` gives them,
+        returning k values. (``scipy.optimize.differential_evolution(vectorized=True)`` passes
+        points as columns, (d, k): wrap such a function, e.g. ``scipy.optimize.rosen``, as
+        ``lambda X: rosen(X.T)``. When k = d a wrong orientation cannot be detected.) NaN
+        counts as +inf; a value that is not a real number raises ``TypeError``.
     bounds : sequence of (low, high) pairs, array (d, 2) or ``scipy.optimize.Bounds``
     method : str
         One of ``ALGORITHMS``: "izoa", "zoa", "pso", "gwo", "woa", "random".
@@ -86,7 +89,8 @@ def minimize(
         As for :func:`make`.
     callback : callable, optional
         Called after every batch of evaluations with an ``OptimizeResult`` of the state so
-        far; returning True or raising ``StopIteration`` stops the run (``success`` False).
+        far; returning a true value (as ``scipy.optimize.differential_evolution``'s callback)
+        or raising ``StopIteration`` stops the run (``success`` False).
 
     Returns
     -------
@@ -116,7 +120,7 @@ def minimize(
         optimizer.tell(values)
         if callback is not None:
             try:
-                stop = callback(optimizer.result()) is True
+                stop = bool(callback(optimizer.result()))
             except StopIteration:
                 stop = True
             if stop and not optimizer.done:

@@ -46,7 +46,8 @@ __all__ = ["Optimizer", "as_bounds", "as_generator", "greedy_selection", "real_v
 
 
 def as_generator(seed: Any) -> np.random.Generator:
-    """Turn ``seed`` (int, ``numpy.random.Generator`` or None) into a Generator.
+    """Turn ``seed`` (int, ``numpy.random.Generator``, ``SeedSequence``, ``BitGenerator`` or
+    None: what ``numpy.random.default_rng`` takes) into a Generator.
 
     A Generator is used as is (so the caller's generator advances), as in SciPy.
     """
@@ -56,8 +57,11 @@ def as_generator(seed: Any) -> np.random.Generator:
         return np.random.default_rng(seed)
     if isinstance(seed, np.random.Generator):
         return seed
+    if isinstance(seed, (np.random.SeedSequence, np.random.BitGenerator)):
+        return np.random.default_rng(seed)
     raise ValueError(
-        f"seed must be an int, a numpy.random.Generator or None, got {type(seed).__name__}"
+        f"seed must be an int, a numpy.random.Generator, SeedSequence or BitGenerator, or None, "
+        f"got {type(seed).__name__}"
     )
 
 

@@ -264,6 +264,23 @@ def test_bad_arguments_and_actions():
     np.testing.assert_allclose(info["params"][:2], [50.0, 1.0])
 
 
+@pytest.mark.parametrize("make", [ExoAdmittanceEnv, ExoAdmittanceTuningEnv,
+                                  lambda **kw: ExoAdmittanceVectorEnv(2, **kw)])
+def test_arguments_with_a_truth_value_or_a_typo_are_refused(make):
+    with pytest.raises(TypeError, match="per_joint must be True or False, got 'no'"):
+        make(per_joint="no")
+    assert make(per_joint=np.bool_(True)).per_joint is True
+    if make is not ExoAdmittanceTuningEnv:  # (a whole walk per step: no control step)
+        with pytest.raises(ValueError, match="control_dt must be a positive number"):
+            make(control_dt=True)
+        assert make(control_dt=np.float32(0.02)).control_dt == pytest.approx(0.02)
+    env = make()
+    with pytest.raises(ValueError, match=r"unknown reset option\(s\) \['scenaro'\]"):
+        env.reset(seed=0, options={"scenaro": "weak"})
+    with pytest.raises(TypeError, match="per_joint"):
+        AdmittanceTask(per_joint="yes")
+
+
 def test_vector_env_refuses_a_non_finite_action_naming_it_and_changes_nothing():
     env = ExoAdmittanceVectorEnv(num_envs=8)
     env.reset(seed=0)
@@ -533,6 +550,10 @@ def test_every_kind_of_step_runs_one_compiled_kernel():
     vec.reset(options={"reset_mask": mask, "scenario": "weak"})
     for _ in range(5):
         vec.step(np.zeros((20, 3), np.float32))
+    # actions of any layout: transposed, strided, broadcast (read-only)
+    vec.step(np.zeros((3, 20)).T)
+    vec.step(np.zeros((20, 6))[:, ::2])
+    vec.step(np.broadcast_to(np.zeros(3, np.float32), (20, 3)))
     single = gym.make("exo_env:ExoAdmittance-v0")
     single.reset(seed=0)
     single.step(single.action_space.sample())

@@ -158,6 +158,19 @@ bounds = [[-1.0, 1.0], [-1.0, 1.0]]
                                               "'no-port-here'"]),
     (SMALL + "[options.pso]\nw_end = 0.5\n[options.PSO]\nw_end = 0.9\n", [],
      ["options.pso", "options.PSO", "same method"]),
+    (SMALL, ["--methods", ""], ["--methods names nothing"]),
+    (SMALL, ["--problems", ","], ["--problems names nothing"]),
+    (SMALL.replace('"F8"', '"mine"') + '[problem.mine]\nkind = "exo"\nscenario = 5\n', [],
+     ["problem 'mine'", "'scenario' must be a scenario name or a list", "5"]),
+    (SMALL.replace('"F8"', '"mine"') + '[problem.mine]\nkind = "exo"\nscenario = {a = 1}\n',
+     [], ["'scenario' must be a scenario name"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:fsum").replace(
+        "[[-1.0, 1.0], [-1.0, 1.0]]", '[["a", 1.0]]'), [], ["'bounds'", "finite numbers"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:fsum").replace(
+        "[[-1.0, 1.0], [-1.0, 1.0]]", "[[0.0, 1.0], [0.0]]"), [], ["'bounds'"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:fsum").replace(
+        "[[-1.0, 1.0], [-1.0, 1.0]]", "[[-inf, 1.0], [0.0, 1.0]]"), [], ["'bounds'", "-inf"]),
+    (SMALL + "ties_at_target = 1\n", [], ["ties_at_target"]),
 ])
 def test_bad_study_or_flag_exits_nonzero_naming_the_field_and_writes_nothing(
         tmp_path, capsys, body, flags, words):
@@ -541,9 +554,41 @@ def test_ppo_uses_exactly_its_budget_and_is_deterministic(budget):
     assert results[0] == results[1]
 
 
-def test_ppo_options_are_checked():
-    with pytest.raises(methods.MethodError, match="valid options: n_envs"):
-        methods.check_options("ppo", {"n_stepz": 3}, 30)
+@pytest.mark.parametrize("options, message", [
+    ({"n_stepz": 3}, "valid options: n_envs"),
+    ({"net_arch": "big"}, "'net_arch' must be a list of positive layer widths"),
+    ({"net_arch": [64, 0]}, "'net_arch'"),
+    ({"log_std_init": "x"}, "'log_std_init' must be a number finite"),
+    ({"learning_rate": -0.01}, "'learning_rate' must be a number above 0"),
+    ({"clip_range": 0}, "'clip_range' must be a number above 0"),
+    ({"ent_coef": -1.0}, "'ent_coef' must be a number at least 0"),
+    ({"learning_rate": True}, "'learning_rate'"),
+    ({"n_epochs": 0}, "'n_epochs' must be a positive integer"),
+])
+def test_ppo_options_are_checked(options, message):
+    with pytest.raises(methods.MethodError, match=message):
+        methods.check_options("ppo", options, 30)
+
+
+def test_ppo_runs_in_threads_of_one_process_give_their_serial_results():
+    """SB3 seeds process-wide generators; two runs at once in threads (a Dask worker with two
+    threads) must not interleave their draws."""
+    fn = problems.build(problems.resolve("F8"))
+
+    def one(seed, out):
+        log = methods.EvaluationLog(fn.evaluate, 256)
+        methods.run("ppo", log, fn.bounds, pop_size=30, seed=seed, options={"n_steps": 8})
+        out[seed] = (log.best, tuple(log.best_x))
+
+    serial, threaded = {}, {}
+    for seed in (3, 4):
+        one(seed, serial)
+    workers = [threading.Thread(target=one, args=(seed, threaded)) for seed in (3, 4)]
+    for w in workers:
+        w.start()
+    for w in workers:
+        w.join()
+    assert threaded == serial and serial[3] != serial[4]
 
 
 # --------------------------------------------------------------------------------------------

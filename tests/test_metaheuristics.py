@@ -411,6 +411,20 @@ def test_callback_sees_every_batch_and_can_stop():
     stopped = run("pso", callback=raise_stop, max_evals=95)
     assert stopped.nfev == 10 and not stopped.success
 
+    # any true value stops, as scipy's differential_evolution reads its callback's
+    stopped = run("zoa", callback=lambda r: np.float64(r.fun) < np.inf, max_evals=95)
+    assert stopped.nfev == 10 and not stopped.success
+    assert run("zoa", callback=lambda r: 0, max_evals=95).nfev == 95
+
+
+def test_seed_takes_what_numpys_default_rng_takes():
+    a = run("pso", max_evals=60, seed=np.random.SeedSequence(5))
+    b = run("pso", max_evals=60, seed=np.random.PCG64(np.random.SeedSequence(5)))
+    c = run("pso", max_evals=60, seed=np.random.default_rng(np.random.SeedSequence(5)))
+    assert a.fun == b.fun == c.fun and np.array_equal(a.x, b.x)
+    with pytest.raises(ValueError, match="seed must be an int"):
+        run("pso", max_evals=60, seed=np.random.RandomState(5))
+
 
 # --------------------------------------------------------------------------- bad input
 
