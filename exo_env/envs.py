@@ -590,6 +590,11 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
     autoreset episode starts ``self.scenario`` (the constructor's; a fresh sample for
     ``"sample"``). One difference from SyncVectorEnv's infos: the ``_key`` masks are read-only,
     and one array may serve several keys. ``render()`` returns a tuple of frames.
+
+    ``max_episode_steps`` (what ``gym.make_vec`` passes a vector entry point) truncates every
+    episode after that many steps, as Gymnasium's ``TimeLimit`` does the single environment's,
+    so that the two agree with ``SyncVectorEnv`` step for step: such a truncation's infos carry
+    no metrics (the episode did not end by itself).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100,
@@ -597,9 +602,15 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
 
     def __init__(self, num_envs: int = 1, scenario="nominal", *, per_joint: bool = False,
                  weights: Weights | None = None, bounds=None, control_dt: float = 0.01,
-                 render_mode: str | None = None):
+                 render_mode: str | None = None, max_episode_steps: int | None = None):
         if not (isinstance(num_envs, (int, np.integer)) and num_envs >= 1):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
+        if max_episode_steps is not None and not (
+                isinstance(max_episode_steps, (int, np.integer))
+                and not isinstance(max_episode_steps, bool) and max_episode_steps >= 1):
+            raise ValueError(f"max_episode_steps must be None or a positive integer, got "
+                             f"{max_episode_steps!r}")
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         _configure(self, scenario, per_joint, weights, bounds, control_dt, render_mode)
         self.num_envs = int(num_envs)
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_dt}
@@ -615,6 +626,7 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
                              if key != "stable"]  # ("stable" is in every step's infos)
         self._every = np.ones(self.num_envs, dtype=bool)
         self._every.flags.writeable = False
+        self._elapsed = np.zeros(self.num_envs, np.int64)  # steps since each episode's start
         self._all_reset = False
         self._renderers = None
 
@@ -681,6 +693,7 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
         self._ep.start(index, [_resolve(choice, self._rng(i)) for i in index.tolist()])
         self._autoreset = self._autoreset & ~mask
         self._autoreset.flags.writeable = False
+        self._elapsed[mask] = 0
         self._any_autoreset = bool(self._autoreset.any())
         self._all_reset = all(s is not None for s in self._ep.scenario)
         obs = self._ep.observe()
@@ -711,9 +724,27 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
         rewards, obs, flags, n_ended = ep.step(actions, restart)
         terminated, truncated, ended, stable = flags  # (the rows D.F_*, in their order)
         ended.flags.writeable = False  # it is the infos' mask of this step's and the next's
+        infos = self._infos(stable, ended, n_ended > 0, restart, any_restart)
+        if self.max_episode_steps is not None:
+            ended, n_ended = self._time_limit(restart, truncated, ended, n_ended)
         self._autoreset, self._any_autoreset = ended, n_ended > 0
-        return (obs, rewards, terminated, truncated,
-                self._infos(stable, ended, n_ended > 0, restart, any_restart))
+        return obs, rewards, terminated, truncated, infos
+
+    def _time_limit(self, restarted, truncated, ended, n_ended):
+        """TimeLimit's count: truncate (in place) the episodes at ``max_episode_steps``; they
+        stop (not advanced again) and restart at the next step. Returns the autoreset mask and
+        its count."""
+        elapsed = self._elapsed
+        elapsed += 1
+        elapsed[restarted] = 0  # (this step was their reset)
+        limit = elapsed >= self.max_episode_steps
+        if not limit.any():
+            return ended, n_ended
+        truncated |= limit
+        self._ep.status[limit & ~ended] = D.FINISHED
+        ended = ended | limit
+        ended.flags.writeable = False
+        return ended, int(ended.sum())
 
     def _infos(self, stable, ended, any_ended, started, any_started):
         """The infos of a step, as SyncVectorEnv would assemble them from the single

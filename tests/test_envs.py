@@ -380,6 +380,30 @@ def test_vector_env_matches_sync_over_an_episode_and_autoreset():
     sync.close()
 
 
+@pytest.mark.parametrize("max_steps", [1, 40])
+def test_vector_env_max_episode_steps_matches_sync_of_time_limits(max_steps):
+    n = 20
+    kwargs = {"num_envs": n, "max_episode_steps": max_steps}
+    native = gym.make_vec("ExoAdmittance-v0", vectorization_mode="vector_entry_point", **kwargs)
+    sync = gym.make_vec("ExoAdmittance-v0", vectorization_mode="sync", **kwargs)
+    assert native.max_episode_steps == max_steps
+    assert_same_infos(native.reset(seed=3)[1], sync.reset(seed=3)[1])
+    rng = np.random.default_rng(2)
+    good = params_to_action(SEED_OPTIMUM, native.bounds)
+    terminated = truncated = 0
+    for _ in range(120):
+        actions = np.vstack([rng.uniform(-1, 1, (n // 2, 3)),
+                             good + rng.normal(0, 0.05, (n // 2, 3))]).astype(np.float32)
+        out_n, out_s = native.step(actions), sync.step(actions)
+        assert_same_step(out_n, out_s)
+        terminated += int(out_s[2].sum())
+        truncated += int(out_s[3].sum())
+    assert truncated >= n and (terminated > 0 or max_steps == 1)
+    for bad in (0, 2.5, True):
+        with pytest.raises(ValueError, match="max_episode_steps"):
+            ExoAdmittanceVectorEnv(2, max_episode_steps=bad)
+
+
 def test_vector_env_matches_sync_with_sampled_patients_and_seed_lists():
     n, kwargs = 4, {"scenario": "sample", "per_joint": True}
     native = gym.make_vec("ExoAdmittance-v0", num_envs=n,
