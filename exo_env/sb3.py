@@ -95,8 +95,10 @@ class ExoVecEnv(VecEnv):
                                                 (truncated & ~terminated).tolist())]
         if dones.any():  # SB3 resets in the same step: keep the last observation and metrics
             ended = np.flatnonzero(dones)
+            with_metrics = info.get("_J", np.zeros(len(dones), bool))  # (not at a time limit)
             for i in ended.tolist():
-                infos[i].update({key: float(info[key][i]) for key in _METRICS})
+                if with_metrics[i]:
+                    infos[i].update({key: float(info[key][i]) for key in _METRICS})
                 infos[i]["terminal_observation"] = obs[i].copy()
             new_obs, reset_info = self.venv.reset(options={"reset_mask": dones})
             obs[dones] = new_obs[dones]

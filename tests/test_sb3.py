@@ -30,7 +30,8 @@ def assert_same_info(a: dict, b: dict):
             assert a[key] == value and type(a[key]) is type(value), key
 
 
-@pytest.mark.parametrize("kwargs", [{}, {"scenario": "sample", "per_joint": True}])
+@pytest.mark.parametrize("kwargs", [{}, {"scenario": "sample", "per_joint": True},
+                                    {"max_episode_steps": 60}])
 def test_exo_vec_env_gives_what_dummy_vec_env_gives(kwargs):
     n = 6
     ours, theirs = ExoVecEnv(n, **kwargs), dummy(n, **kwargs)
