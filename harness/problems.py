@@ -28,7 +28,11 @@ Kinds and the names that make them (``python -m harness list`` prints the catalo
     Your own objective: ``function = "package.module:name"`` and ``bounds = [[lo, hi], ...]``,
     ``vectorized`` (default true: takes (n, d), returns (n,)), optional ``f_opt``; for a noisy
     objective, ``noise_free = "package.module:name"`` names the same objective without its noise
-    (same calling convention). Without it, the objective is taken to be deterministic.
+    (same calling convention). Without it, the objective is taken to be deterministic. With
+    ``rng = true`` the objective is called as ``fn(X, rng=generator)``: a noisy objective that
+    draws its noise from that generator, seeded from the run's seed, gives the same run under
+    every executor and after a resume (a module-level generator cannot: the runs a process
+    makes, and their order, depend on the executor).
 
 Targets (for success rates and evaluations-to-target) exist where the optimum is known:
 ``f_opt + target_tol`` with ``target_tol = 1e-8`` by default; F3 has no target because its noise
@@ -49,7 +53,7 @@ import functools
 import importlib
 import json
 import re
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
@@ -62,7 +66,7 @@ KIND_OPTIONS: dict[str, tuple[str, ...]] = {
     "exo": ("scenario", "per_joint", "weights", "target"),
     "bbob": ("fid", "instance", "dim", "target_tol", "target"),
     "python": ("function", "bounds", "vectorized", "f_opt", "noise_free", "target_tol",
-               "target"),
+               "target", "rng"),
 }
 
 SEED_FUNCTIONS = ("F1", "F2", "F3", "F4", "F5", "F6", "F7", "F8")
@@ -316,9 +320,10 @@ def check(spec: ProblemSpec) -> ProblemSpec:
             if not isinstance(opts.get(key), str) or ":" not in opts[key]:
                 raise ProblemError(f"{where}: field {key!r} must be 'package.module:name'")
             _check_importable(where, key, opts[key])
-        if not isinstance(opts.get("vectorized", True), bool):
-            raise ProblemError(f"{where}: field 'vectorized' must be true or false, "
-                               f"got {opts['vectorized']!r}")
+        for key, default in (("vectorized", True), ("rng", False)):
+            if not isinstance(opts.get(key, default), bool):
+                raise ProblemError(f"{where}: field {key!r} must be true or false, "
+                                   f"got {opts[key]!r}")
         message = (f"{where}: field 'bounds' must be [[low, high], ...] of finite numbers with "
                    f"low < high, got {opts.get('bounds')!r}")
         try:
@@ -393,17 +398,24 @@ def _scenario_names() -> tuple[str, ...]:
 
 
 def build(spec: ProblemSpec, noise_seed: int | None = None) -> Problem:
-    """Build ``spec``; ``noise_seed`` seeds a noisy objective (F3) so that every run reproduces.
+    """Build ``spec``; ``noise_seed`` seeds a noisy objective (F3, or an imported one with
+    ``rng = true``) so that every run reproduces.
 
     The exoskeleton task and imported objectives are built once per process and reused (their
     numba kernels are compiled or loaded on first use, which must not happen once per run);
     the benchmark functions are cheap and built per run so their noise starts from the run's seed.
+    An imported objective with ``rng = true`` is called as ``fn(X, rng=generator)``, with a
+    generator of its run's own (``numpy.random.default_rng(noise_seed)``).
     """
     if spec.kind == "seed":
         return _build_seed(spec, noise_seed)
     if spec.kind == "bbob":
         return _build_bbob(spec)
-    return _build_cached(spec.name, spec.kind, spec.key())
+    problem = _build_cached(spec.name, spec.kind, spec.key())
+    if spec.kind == "python" and spec.options.get("rng", False):
+        evaluate, rng = problem.evaluate, np.random.default_rng(noise_seed)
+        problem = replace(problem, evaluate=lambda X: evaluate(X, rng=rng))
+    return problem
 
 
 @functools.lru_cache(maxsize=32)
@@ -486,11 +498,12 @@ def _build_python(name: str, opts: dict[str, Any]) -> Problem:
 
 
 def _import_objective(path: str, vectorized: bool):
-    """``package.module:name`` as a function of (n, d) arrays (row by row if not vectorized)."""
+    """``package.module:name`` as a function of (n, d) arrays (row by row if not vectorized);
+    keyword arguments (``rng``) are passed on."""
     fn = _function(path)
     if vectorized:
-        def evaluate_batch(X: np.ndarray) -> np.ndarray:
-            y = np.asarray(fn(X), dtype=float).reshape(-1)
+        def evaluate_batch(X: np.ndarray, **kwargs) -> np.ndarray:
+            y = np.asarray(fn(X, **kwargs), dtype=float).reshape(-1)
             if y.shape[0] != len(X):  # most likely a function of one point
                 raise ValueError(
                     f"{path} returned {y.shape[0]} values for {len(X)} points: a vectorized "
@@ -500,8 +513,8 @@ def _import_objective(path: str, vectorized: bool):
 
         return evaluate_batch
 
-    def evaluate(X: np.ndarray) -> np.ndarray:
-        return np.array([fn(x) for x in np.atleast_2d(X)], dtype=float)
+    def evaluate(X: np.ndarray, **kwargs) -> np.ndarray:
+        return np.array([fn(x, **kwargs) for x in np.atleast_2d(X)], dtype=float)
 
     return evaluate
 

@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import json
+import math
 import os
 import sys
 import time
@@ -141,14 +142,16 @@ def noise_free_value(problem: problems.Problem, x: np.ndarray) -> float:
 
 
 def noise_free_values(problem: problems.Problem, X: np.ndarray) -> list[float]:
-    """The objective of a noisy ``problem`` without its noise, at each row of ``X``."""
+    """The objective of a noisy ``problem`` without its noise, at each row of ``X``; NaN counts
+    as +inf, as it does for the objective (else one NaN would make the whole problem be compared
+    on the noisy values, as if the runs had been stored without ``best_clean``)."""
     X = np.asarray(X, dtype=float)
     if len(X) == 0:
         return []
     values = np.asarray(problem.noise_free(X), dtype=float).reshape(-1)
     if values.shape != (len(X),):
         raise ValueError(f"noise_free returned {values.size} values for {len(X)} points")
-    return [float(v) for v in values]
+    return [math.inf if math.isnan(v) else float(v) for v in values]
 
 
 def _spec_is_noisy(task: dict[str, Any]) -> bool:

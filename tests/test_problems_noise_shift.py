@@ -317,6 +317,19 @@ def noisy_module(tmp_path, monkeypatch):
         def inf_far(X):  # a penalised noise-free value far from the origin
             values = clean(X)
             return np.where(values > 0.5, np.inf, values)
+
+        def nan_everywhere(X):
+            return np.full(len(X), np.nan)
+
+        def noisy_rng(X, rng):  # its noise from the generator the harness passes
+            X = np.asarray(X)
+            return (X ** 2).sum(axis=1) + rng.normal(0.0, 0.5, len(X))
+
+        def noisy_point(x, rng):  # the same, one point at a time
+            return float((np.asarray(x) ** 2).sum() + rng.normal(0.0, 0.5))
+
+        def clean_point(x):
+            return float((np.asarray(x) ** 2).sum())
     """))
     monkeypatch.syspath_prepend(str(tmp_path))
     return "noisy_objective"
@@ -349,6 +362,36 @@ def test_a_python_objective_can_name_its_noise_free_counterpart(noisy_module):
     assert single["best_clean"] == float((np.array(json.loads(single["best_x"])) ** 2).sum())
     assert single["curve_clean"][-1] == single["best_clean"]
     assert all(math.isnan(v) for v in single["curve_clean"][:-1])
+
+    # NaN counts as +inf, as the objective's does: the run is compared, at the worst value
+    nan = worker.execute(one_task("mine", method="random",
+                                  **{**table, "noise_free": f"{noisy_module}:nan_everywhere"}))
+    assert nan["status"] == "ok" and nan["best_clean"] == math.inf
+    assert all(v == math.inf for v in nan["curve_clean"])
+
+
+@pytest.mark.parametrize("fn, clean, vectorized", [("noisy_rng", "clean", True),
+                                                   ("noisy_point", "clean_point", False)])
+def test_a_python_objective_with_rng_draws_its_noise_from_the_runs_seed(
+        noisy_module, fn, clean, vectorized):
+    table = {"kind": "python", "function": f"{noisy_module}:{fn}", "rng": True,
+             "vectorized": vectorized, "noise_free": f"{noisy_module}:{clean}",
+             "bounds": [[-1.0, 1.0]] * 3}
+    task = one_task("mine", method="pso", **table)
+    first, again = worker.execute(task), worker.execute(task)  # (one process: one cached build)
+    assert first["status"] == "ok" and first["best"] == again["best"]
+    assert first["best_x"] == again["best_x"] and first["best"] != first["best_clean"]
+    other = study.from_dict({"seed": 6, "runs": 1, "budget": 240, "methods": ["pso"],
+                             "problems": ["mine"], "problem": {"mine": table}},
+                            name="t").tasks()[0]
+    assert worker.execute(other)["best"] != first["best"]
+    # a module-level generator cannot do this: the same task twice in one process differs
+    plain = one_task("mine", method="pso", **{**table, "function": f"{noisy_module}:noisy",
+                                             "noise_free": f"{noisy_module}:clean",
+                                             "rng": False, "vectorized": True})
+    assert worker.execute(plain)["best"] != worker.execute(plain)["best"]
+    with pytest.raises(problems.ProblemError, match="'rng' must be true or false"):
+        problems.resolve("mine", {"mine": {**table, "rng": "yes"}})
 
 
 def test_an_infinite_noise_free_value_is_drawn_not_mistaken_for_unknown(noisy_module, tmp_path):
