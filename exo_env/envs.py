@@ -591,8 +591,9 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
     ``"sample"``). One difference from SyncVectorEnv's infos: the ``_key`` masks are read-only,
     and one array may serve several keys. ``render()`` returns a tuple of frames.
 
-    ``max_episode_steps`` (what ``gym.make_vec`` passes a vector entry point) truncates every
-    episode after that many steps, as Gymnasium's ``TimeLimit`` does the single environment's,
+    ``max_episode_steps`` (what ``gym.make_vec`` passes a vector entry point; None or -1: no
+    limit, as for ``gym.make``) truncates every episode after that many steps, as Gymnasium's
+    ``TimeLimit`` does the single environment's,
     so that the two agree with ``SyncVectorEnv`` step for step: such a truncation's infos carry
     no metrics (the episode did not end by itself).
     """
@@ -607,10 +608,12 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
             raise ValueError(f"num_envs must be a positive integer, got {num_envs!r}")
         if max_episode_steps is not None and not (
                 isinstance(max_episode_steps, (int, np.integer))
-                and not isinstance(max_episode_steps, bool) and max_episode_steps >= 1):
-            raise ValueError(f"max_episode_steps must be None or a positive integer, got "
-                             f"{max_episode_steps!r}")
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+                and not isinstance(max_episode_steps, bool)
+                and (max_episode_steps >= 1 or max_episode_steps == -1)):
+            raise ValueError(f"max_episode_steps must be None, -1 (none, as gym.make reads it) "
+                             f"or a positive integer, got {max_episode_steps!r}")
+        self.max_episode_steps = (None if max_episode_steps in (None, -1)
+                                  else int(max_episode_steps))
         _configure(self, scenario, per_joint, weights, bounds, control_dt, render_mode)
         self.num_envs = int(num_envs)
         self.metadata = {**self.metadata, "render_fps": 1.0 / self.control_dt}

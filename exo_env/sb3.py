@@ -15,9 +15,12 @@ It follows SB3's conventions, as ``DummyVecEnv`` of ``gym.make("ExoAdmittance-v0
 does, with the same numbers to the last bit for the same seeds and actions:
   * an episode that ends is reset in the same step: the observation returned is the new
     episode's first one, the last is in ``infos[i]["terminal_observation"]``;
-  * ``infos[i]["TimeLimit.truncated"]`` marks an episode cut at its horizon (not failed);
+  * ``infos[i]["TimeLimit.truncated"]`` marks an episode cut at its horizon, or at
+    ``max_episode_steps`` (not failed);
   * rewards are float32, and ``infos`` is a list of one dict per environment, holding what the
-    single environment's info holds ("params", "stable", and the metrics when the episode ends);
+    single environment's info holds ("params", "stable", and the metrics when the episode ends
+    by itself: failed or at its horizon; a cut at ``max_episode_steps``, as ``TimeLimit``'s,
+    carries none);
   * ``seed(s)`` seeds environment i with s + i at the next ``reset()``.
 
 The environments are one object: ``get_attr`` returns its attribute for every index (the
@@ -50,8 +53,8 @@ _METRICS = [key for key in METRIC_NAMES if key != "stable"]  # ("stable" is in e
 class ExoVecEnv(VecEnv):
     """``num_envs`` episodes of ``ExoAdmittance-v0`` for Stable-Baselines3. Keyword arguments
     are those of :class:`exo_env.envs.ExoAdmittanceEnv` (``scenario``, ``per_joint``,
-    ``weights``, ``bounds``, ``control_dt``, ``render_mode``); ``venv`` is the Gymnasium vector
-    environment underneath."""
+    ``weights``, ``bounds``, ``control_dt``, ``render_mode``), and ``max_episode_steps`` (as
+    ``gym.make``'s ``TimeLimit``); ``venv`` is the Gymnasium vector environment underneath."""
 
     def __init__(self, num_envs: int = 1, **env_kwargs):
         self.venv = ExoAdmittanceVectorEnv(num_envs, **env_kwargs)

@@ -51,6 +51,7 @@ from __future__ import annotations
 
 import functools
 import importlib
+import inspect
 import json
 import re
 from dataclasses import dataclass, field, fields, replace
@@ -326,14 +327,34 @@ def check(spec: ProblemSpec) -> ProblemSpec:
                                    f"got {opts[key]!r}")
         message = (f"{where}: field 'bounds' must be [[low, high], ...] of finite numbers with "
                    f"low < high, got {opts.get('bounds')!r}")
+        rows = opts.get("bounds", [])
+        numbers_only = isinstance(rows, list) and all(
+            isinstance(row, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                          for v in row) for row in rows)  # (not "1", not true)
+        if not numbers_only:
+            raise ProblemError(message)
         try:
-            bounds = np.asarray(opts.get("bounds", []), dtype=float)
-        except (TypeError, ValueError):  # (strings, ragged rows)
+            bounds = np.asarray(rows, dtype=float)
+        except ValueError:  # (ragged rows)
             raise ProblemError(message) from None
         if (bounds.ndim != 2 or bounds.shape[1] != 2 or not np.isfinite(bounds).all()
                 or not np.all(bounds[:, 0] < bounds[:, 1])):
             raise ProblemError(message)
+        if opts.get("rng", False) and not _takes_rng(_function(opts["function"])):
+            raise ProblemError(f"{where}: field 'rng' is true, so {opts['function']!r} is "
+                               "called with the keyword argument rng=, which it does not take")
     return spec
+
+
+def _takes_rng(fn) -> bool:
+    """Whether ``fn`` can be called with ``rng=`` (a parameter of that name, or **kwargs);
+    True when its signature cannot be read (a builtin, say): its first call will tell."""
+    try:
+        params = inspect.signature(fn).parameters.values()
+    except (TypeError, ValueError):
+        return True
+    return any(p.name == "rng" and p.kind != p.POSITIONAL_ONLY or p.kind == p.VAR_KEYWORD
+               for p in params)
 
 
 def _function(path: str):

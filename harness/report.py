@@ -329,15 +329,16 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
             f"(`{reference}`): **+** significantly better, **−** significantly worse, **=** no "
             "significant difference (two-sided Wilcoxon rank-sum, Holm-corrected across problems, "
             "α = 0.05).", ""]
-    targets = sorted(set(usable.loc[usable["target"].astype(float).notna(), "problem"]),
-                     key=problems.index) if "target" in usable else []
-    if targets and settings.get("ties_at_target", True):
-        out += ["Values below the target tie: the marks and ranks count a run's value at or "
-                "below its target (f_opt + 1e-8) as the target itself, so methods whose runs all "
-                "solved a problem tie, however far below the target each went (the table's "
-                "means and stds are of the values themselves; the study file's "
-                f"`ties_at_target = false` turns this off). Problems with a target: "
-                f"{', '.join(targets)}.", ""]
+    known = usable.loc[pd.to_numeric(usable["f_opt"], errors="coerce").notna(), "problem"] \
+        if "f_opt" in usable else []
+    tied = settings.get("ties_at_target", True) and len(known) > 0
+    if tied:
+        out += [f"Values within {stats.TIE_TOL:g} of the optimum tie: the marks and ranks count "
+                f"a run's value at or below f_opt + {stats.TIE_TOL:g} as f_opt + "
+                f"{stats.TIE_TOL:g}, so methods whose runs all reached the optimum tie, however "
+                "far below each went (the table's means and stds are of the values themselves; "
+                "the study file's `ties_at_target = false` turns this off). Problems with a "
+                f"known optimum: {', '.join(sorted(set(known), key=problems.index))}.", ""]
     floor = stats.smallest_holm_p(pairs)
     if floor >= stats.ALPHA and (pairs["mark"].isin(["=", "n/a"])).all():
         out += [f"With {_run_counts(pairs)} runs per method, no mark can be + or −: the smallest "
@@ -384,10 +385,9 @@ def _markdown(settings, folder, runs, usable, failed, refused, summary, pairs, w
 
     out += ["## Ranking", ""]
     if not math.isnan(fried["p_value"]):
-        tied = "; tied at the target, as the marks" if targets and settings.get(
-            "ties_at_target", True) else ""
+        near = "; tied near the optimum, as the marks" if tied else ""
         out += [f"Friedman test over {len(fried['problems'])} problems on the mean values of "
-                f"the table above (noise-free on noisy problems{tied}): "
+                f"the table above (noise-free on noisy problems{near}): "
                 f"χ² = {fmt(fried['statistic'])}, p = {fmt(fried['p_value'])}; Iman–Davenport "
                 f"F = {fmt(fried['iman_davenport'])}, p = {fmt(fried['iman_davenport_p'])}. "
                 "Post-hoc: Nemenyi.", ""]

@@ -10,13 +10,15 @@ Definitions (also printed in report.md):
   draw, so ranking methods on it ranks their luck. A noisy problem some of whose usable runs
   lack ``best_clean`` (stored by an older version) is compared on ``best`` for every run, so
   that one problem is never judged on two measures; :func:`comparison_basis` says so.
-- Values below the target tie. The tests and ranks below use the compared value floored at its
-  run's target (``ranked``): a value at or below the target (f_opt + 1e-8, where the optimum is
-  known) counts as the target itself, so that two methods whose runs all solved a problem tie,
-  however far below the target each went (1e-150 against 1e-130 is round-off, not a result; the
-  CEC benchmark reports count errors below 1e-8 as 0 for the same reason). A study turns this
-  off with ``ties_at_target = false``; problems without a target are compared as they are. The
-  summary statistics are those of the values themselves.
+- Values within 1e-8 of the optimum tie. The tests and ranks below use the compared value
+  floored at f_opt + 1e-8 (``ranked``, :data:`TIE_TOL`) where the optimum f_opt is known: a
+  value at or below it counts as f_opt + 1e-8, so that two methods whose runs all reached the
+  optimum tie, however far below each went (1e-150 against 1e-130 is round-off, not a result;
+  the CEC benchmark reports count errors below 1e-8 as 0 for the same reason). It is the default
+  success target, but not a target a study sets itself (``target``, ``target_tol``): that one
+  only decides success. A study turns the ties off with ``ties_at_target = false``; problems
+  without a known optimum (the exoskeleton task) are compared as they are. The summary
+  statistics are those of the values themselves.
 - Per problem x method: mean, std (ddof = 1), best, median and worst of the compared values;
   on noisy problems also ``noisy_mean`` ... ``noisy_worst``, the same of the noisy ``best``
   (what the seed paper reports). The success rate (final best <= target) and, where a target
@@ -31,7 +33,8 @@ Definitions (also printed in report.md):
   the mark is "+" (method significantly better than the reference), "-" (significantly worse) or
   "=" (no significant difference), at alpha = 0.05. W/T/L count the +, = and - of a method.
 - Friedman test over problems (blocks) on each method's mean ``ranked`` value
-  (``scipy.stats.friedmanchisquare``), average ranks (1 = best), and the Nemenyi post-hoc test
+  (``scipy.stats.friedmanchisquare``), with Iman and Davenport's F beside its χ²
+  (:func:`iman_davenport`), average ranks (1 = best), and the Nemenyi post-hoc test
   (``scikit_posthocs.posthoc_nemenyi_friedman``). Only problems on which every method has usable
   runs take part.
 """
@@ -46,6 +49,8 @@ import numpy as np
 import pandas as pd
 
 ALPHA = 0.05
+#: Values within this of a known optimum tie in the tests and ranks (see the module docstring).
+TIE_TOL = 1e-8
 
 
 def split_runs(runs: pd.DataFrame) -> tuple[pd.DataFrame, pd.DataFrame, pd.DataFrame]:
@@ -78,20 +83,20 @@ def comparison_basis(usable: pd.DataFrame) -> pd.DataFrame:
 
 def compared_values(usable: pd.DataFrame, ties_at_target: bool = True) -> pd.DataFrame:
     """``usable`` with the columns ``value`` (the number compared), ``value_of`` (its name) and
-    ``ranked`` (what the tests and ranks use: ``value``, or the run's ``target`` where the value
-    is at or below it and ``ties_at_target``; see the module docstring).
+    ``ranked`` (what the tests and ranks use: ``value``, or f_opt + :data:`TIE_TOL` where the
+    value is at or below it and ``ties_at_target``; see the module docstring).
 
-    Idempotent: a frame that already has ``value`` is returned as it is.
+    Idempotent: a frame that already has ``value`` and ``ranked`` is returned as it is.
     """
-    if "value" in usable.columns:
+    if {"value", "ranked"} <= set(usable.columns):
         return usable
     basis = comparison_basis(usable).set_index("problem")["value_of"]
     value_of = usable["problem"].map(basis).to_numpy()
     value = np.where(value_of == BEST_CLEAN, _floats(usable, BEST_CLEAN), _floats(usable, BEST))
     ranked = value
     if ties_at_target:
-        target = _floats(usable, "target")  # NaN where the problem has none
-        ranked = np.where(value <= target, target, value)
+        tie = _floats(usable, "f_opt") + TIE_TOL  # NaN where the optimum is unknown
+        ranked = np.where(value <= tie, tie, value)
     return usable.assign(value=value, value_of=value_of, ranked=ranked)
 
 
@@ -171,7 +176,8 @@ def vargha_delaney(method: np.ndarray, reference: np.ndarray) -> float:
 
 def pairwise(usable: pd.DataFrame, reference: str, alpha: float = ALPHA) -> pd.DataFrame:
     """Each method against the reference on each problem (rank-sum, Holm, A12, mark), on the
-    ``ranked`` values (noise-free on noisy problems, tied at the target: :func:`compared_values`)."""
+    ``ranked`` values (noise-free on noisy problems, tied near the optimum:
+    :func:`compared_values`)."""
     from statsmodels.stats.multitest import multipletests
 
     usable = compared_values(usable)

@@ -25,8 +25,8 @@ path. Its fields::
 
     checkpoints_per_decade = 10 # optional: resolution of the stored best-so-far curves
     seed_table2 = false         # optional: add the seed paper's Table 2 beside ours in the report
-    ties_at_target = true       # optional: runs at or below the problem's target tie in the tests
-                                # and ranks, however far below it they went (harness.stats)
+    ties_at_target = true       # optional: values within 1e-8 of a known optimum tie in the
+                                # tests and ranks, however far below they went (harness.stats)
 
 ``methods``, ``problems``, ``runs`` and ``budget`` are required. Everything is checked before
 anything runs or is written: an unknown field, method, problem or option, a budget below the

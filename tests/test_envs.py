@@ -399,9 +399,12 @@ def test_vector_env_max_episode_steps_matches_sync_of_time_limits(max_steps):
         terminated += int(out_s[2].sum())
         truncated += int(out_s[3].sum())
     assert truncated >= n and (terminated > 0 or max_steps == 1)
-    for bad in (0, 2.5, True):
+    for bad in (0, -2, 2.5, True):
         with pytest.raises(ValueError, match="max_episode_steps"):
             ExoAdmittanceVectorEnv(2, max_episode_steps=bad)
+    # -1: no limit, as gym.make reads it
+    assert gym.make_vec("ExoAdmittance-v0", num_envs=2, vectorization_mode="vector_entry_point",
+                        max_episode_steps=-1).max_episode_steps is None
 
 
 def test_vector_env_matches_sync_with_sampled_patients_and_seed_lists():

@@ -170,6 +170,12 @@ bounds = [[-1.0, 1.0], [-1.0, 1.0]]
         "[[-1.0, 1.0], [-1.0, 1.0]]", "[[0.0, 1.0], [0.0]]"), [], ["'bounds'"]),
     (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:fsum").replace(
         "[[-1.0, 1.0], [-1.0, 1.0]]", "[[-inf, 1.0], [0.0, 1.0]]"), [], ["'bounds'", "-inf"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:fsum").replace(
+        "[[-1.0, 1.0], [-1.0, 1.0]]", '[["-1", "1"]]'), [], ["'bounds'", "finite numbers"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="math:fsum").replace(
+        "[[-1.0, 1.0], [-1.0, 1.0]]", "[[false, true]]"), [], ["'bounds'"]),
+    (SMALL.replace('"F8"', '"mine"') + PYTHON_PROBLEM.format(fn="textwrap:dedent")
+     + "rng = true\n", [], ["'rng' is true", "textwrap:dedent", "does not take"]),
     (SMALL + "ties_at_target = 1\n", [], ["ties_at_target"]),
 ])
 def test_bad_study_or_flag_exits_nonzero_naming_the_field_and_writes_nothing(
@@ -1463,16 +1469,17 @@ def test_friedman_on_a_consistent_strict_order_is_significant():
 
 
 def _solved_runs(values_a, values_b, target=1e-8):
-    """Problem P (target 1e-8, both methods below it in every run) and Q (no target)."""
+    """Problem P (optimum 0, success target ``target``) and Q (optimum unknown)."""
     return pd.DataFrame([{"problem": p, "method": m, "run": r, "best": v, "target": t,
-                          "status": "ok", "evaluations": 10, "budget": 10, "evals_to_target": 5}
-                         for p, t in (("P", target), ("Q", math.nan))
+                          "f_opt": f_opt, "status": "ok", "evaluations": 10, "budget": 10,
+                          "evals_to_target": 5}
+                         for p, f_opt, t in (("P", 0.0, target), ("Q", math.nan, math.nan))
                          for m, values in (("ref", values_a), ("m", values_b))
                          for r, v in enumerate(values)])
 
 
-def test_runs_below_the_target_tie_in_the_marks_and_ranks_unless_the_study_says_not():
-    # every run of both methods solved P (1e-150 against 1e-130: round-off, not a result)
+def test_runs_within_1e_8_of_the_optimum_tie_in_the_marks_and_ranks_unless_the_study_says_not():
+    # every run of both methods reached P's optimum (1e-150 against 1e-130: round-off)
     runs = _solved_runs(1e-150 * np.arange(1, 9), 1e-130 * np.arange(1, 9))
     values = stats.compared_values(runs)
     solved = values["problem"] == "P"
@@ -1488,9 +1495,38 @@ def test_runs_below_the_target_tie_in_the_marks_and_ranks_unless_the_study_says_
 
     exact = stats.pairwise(stats.compared_values(runs, ties_at_target=False), "ref")
     assert exact.set_index("problem").loc["P", "mark"] == "-"
-    # a run above the target is compared as it is: one method solving, the other not
+    # a run above it is compared as it is: one method solving, the other not
     runs.loc[(runs["problem"] == "P") & (runs["method"] == "m"), "best"] = 1e-3
     assert stats.pairwise(runs, "ref").set_index("problem").loc["P", "mark"] == "-"
+    # a study's own success target decides success only, not ties: 1e-3 against 1e-150 differ
+    wide = _solved_runs(1e-150 * np.arange(1, 9), 1e-3 * np.arange(1, 9), target=100.0)
+    assert stats.pairwise(wide, "ref").set_index("problem").loc["P", "mark"] == "-"
+
+
+def test_the_report_follows_the_studys_ties_at_target(tmp_path):
+    path = write_study(tmp_path, "tie", """
+        seed = 3
+        runs = 5
+        budget = 3000
+        pop_size = 10
+        methods = ["izoa", "zoa"]
+        problems = ["F1", "F8"]
+    """)
+    out = tmp_path / "out"
+    assert run_cli(str(path), "--executor", "serial", "--out", str(out)) == 0
+    runs = pd.read_csv(out / "runs.csv")
+    f1 = runs[runs["problem"] == "F1"]
+    assert (f1["best"] <= 1e-8).all() and f1["best"].nunique() > 1  # all reach 0, unequally
+    tied = pd.read_csv(out / "tests.csv").set_index(["section", "problem"])
+    assert "Values within 1e-08 of the optimum tie" in (out / "report.md").read_text()
+    settings = json.loads((out / "study.json").read_text())
+    (out / "study.json").write_text(json.dumps({**settings, "ties_at_target": False}))
+    assert cli.main(["report", str(out)]) == 0
+    exact = pd.read_csv(out / "tests.csv").set_index(["section", "problem"])
+    assert "optimum tie" not in (out / "report.md").read_text()
+    assert tied.loc[("pairwise", "F1"), "p_value"] == 1.0
+    assert exact.loc[("pairwise", "F1"), "p_value"] < 1.0
+    assert exact.loc[("pairwise", "F8"), "p_value"] == tied.loc[("pairwise", "F8"), "p_value"]
 
 
 def test_a_study_can_turn_the_ties_at_the_target_off(tmp_path):
