@@ -9,8 +9,8 @@ from __future__ import annotations
 
 import contextlib
 import json
-import math
 import logging
+import math
 import os
 import shutil
 import signal
@@ -1555,7 +1555,8 @@ def test_iman_davenport_from_friedmans_chi2():
 
 def test_the_leaderboard_shares_positions_between_equal_ranks():
     frame = pd.DataFrame([{"problem": p, "method": m, "run": 0, "best": v}
-                          for p, values in (("a", (0.0, 1.0, 2.0, 3.0)), ("b", (0.0, 2.0, 1.0, 3.0)))
+                          for p, values in (("a", (0.0, 1.0, 2.0, 3.0)),
+                                            ("b", (0.0, 2.0, 1.0, 3.0)))
                           for m, v in zip("wxyz", values)])
     methods = ["w", "x", "y", "z"]
     fried = stats.friedman(frame, methods)
