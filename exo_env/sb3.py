@@ -137,6 +137,8 @@ class ExoVecEnv(VecEnv):
         if method_name in ("reset", "step"):
             raise ValueError(f"env_method({method_name!r}) would bypass the same-step reset: "
                              f"call the VecEnv's own {method_name}()")
+        if method_name == "get_wrapper_attr":  # (a gymnasium.Env method: the attribute itself)
+            return self.get_attr(*method_args, **method_kwargs)
         result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
         return [result] * self.num_envs
 

@@ -77,6 +77,8 @@ def test_exo_vec_env_per_env_reset_options_and_attributes():
     np.testing.assert_array_equal(ours.reset(), theirs.reset())  # options are used once
     assert [i["scenario"] for i in ours.reset_infos] == ["nominal"] * n
     assert ours.get_attr("dim") == [3] * n
+    assert ours.env_method("get_wrapper_attr", "dim") == theirs.env_method("get_wrapper_attr",
+                                                                          "dim") == [3] * n
     assert ours.get_attr("action_space") == theirs.get_attr("action_space")
     assert ours.get_attr("observation_space") == theirs.get_attr("observation_space")
     assert ([s.name for s in ours.get_attr("current_scenario")]
