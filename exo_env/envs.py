@@ -593,9 +593,9 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
 
     ``max_episode_steps`` (what ``gym.make_vec`` passes a vector entry point; None or -1: no
     limit, as for ``gym.make``) truncates every episode after that many steps, as Gymnasium's
-    ``TimeLimit`` does the single environment's,
-    so that the two agree with ``SyncVectorEnv`` step for step: such a truncation's infos carry
-    no metrics (the episode did not end by itself).
+    ``TimeLimit`` does the single environment's, so that the two agree with ``SyncVectorEnv``
+    step for step: such a truncation's infos carry no metrics (the episode did not end by
+    itself).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 100,
