@@ -456,6 +456,15 @@ def test_list_prints_studies_problems_and_methods(capsys):
         assert word in out
 
 
+def test_output_into_a_closed_pipe_stops_quietly():
+    """`python -m harness list | head -1`: no BrokenPipeError traceback when the reader goes."""
+    proc = subprocess.Popen([sys.executable, "-m", "harness", "list"], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, cwd=Path(__file__).resolve().parents[1])
+    proc.stdout.close()  # the reader has gone before the listing is written
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=60) == 1 and "Traceback" not in err, err
+
+
 def test_problem_names_resolve_and_unknown_ones_list_choices():
     assert problems.resolve("F3").options == {"function": "F3"}
     assert problems.resolve("F4-rotated").options["rotate"] is True
