@@ -24,16 +24,19 @@ does, with the same numbers to the last bit for the same seeds and actions:
   * ``seed(s)`` seeds environment i with s + i at the next ``reset()``.
 
 The environments are one object: ``get_attr`` returns its attribute for every index (the
-single environment's spaces for ``observation_space`` and ``action_space``, and each episode's
-scenario for ``current_scenario``); ``set_attr`` and ``env_method`` apply to all of them at
-once (``set_attr("scenario", ...)`` sets the scenario of the episodes that start next), and
-``env_method("reset" | "step")`` is refused: use the VecEnv's own.
+single environment's spaces for ``observation_space`` and ``action_space``, its ``spec`` as
+``gym.make`` records it, and each episode's scenario for ``current_scenario``); ``set_attr``
+and ``env_method`` apply to all of them at once (``set_attr("scenario", ...)`` sets the scenario
+of the episodes that start next), and ``env_method("reset" | "step")`` is refused: use the
+VecEnv's own.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
 
 try:
@@ -58,6 +61,10 @@ class ExoVecEnv(VecEnv):
 
     def __init__(self, num_envs: int = 1, **env_kwargs):
         self.venv = ExoAdmittanceVectorEnv(num_envs, **env_kwargs)
+        # what gym.make("ExoAdmittance-v0", **env_kwargs) records as its spec (get_attr("spec"))
+        kwargs = {k: v for k, v in env_kwargs.items() if k != "max_episode_steps"}
+        self._spec = dataclasses.replace(gym.spec("ExoAdmittance-v0"), kwargs=kwargs,
+                                         max_episode_steps=env_kwargs.get("max_episode_steps"))
         super().__init__(self.venv.num_envs, self.venv.single_observation_space,
                          self.venv.single_action_space)
         self.metadata["render_fps"] = self.venv.metadata["render_fps"]
@@ -122,7 +129,7 @@ class ExoVecEnv(VecEnv):
         if attr_name == "current_scenario":
             return [self.venv.current_scenarios[i] for i in indices]
         single = {"observation_space": self.venv.single_observation_space,
-                  "action_space": self.venv.single_action_space,
+                  "action_space": self.venv.single_action_space, "spec": self._spec,
                   "metadata": {key: value for key, value in self.venv.metadata.items()
                                if key != "autoreset_mode"}}  # (this one resets in the step)
         value = single[attr_name] if attr_name in single else getattr(self.venv, attr_name)

@@ -37,6 +37,7 @@ def test_exo_vec_env_gives_what_dummy_vec_env_gives(kwargs):
     ours, theirs = ExoVecEnv(n, **kwargs), dummy(n, **kwargs)
     assert ours.observation_space == theirs.observation_space
     assert ours.action_space == theirs.action_space
+    assert ours.get_attr("spec") == theirs.get_attr("spec")  # (as gym.make records it)
     for env in (ours, theirs):
         env.seed(42)
     np.testing.assert_array_equal(ours.reset(), theirs.reset())
