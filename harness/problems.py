@@ -328,17 +328,10 @@ def check(spec: ProblemSpec) -> ProblemSpec:
         message = (f"{where}: field 'bounds' must be [[low, high], ...] of finite numbers with "
                    f"low < high, got {opts.get('bounds')!r}")
         rows = opts.get("bounds", [])
-        numbers_only = isinstance(rows, list) and all(
-            isinstance(row, list) and all(isinstance(v, (int, float)) and not isinstance(v, bool)
-                                          for v in row) for row in rows)  # (not "1", not true)
-        if not numbers_only:
-            raise ProblemError(message)
-        try:
-            bounds = np.asarray(rows, dtype=float)
-        except ValueError:  # (ragged rows)
-            raise ProblemError(message) from None
-        if (bounds.ndim != 2 or bounds.shape[1] != 2 or not np.isfinite(bounds).all()
-                or not np.all(bounds[:, 0] < bounds[:, 1])):
+        pairs = isinstance(rows, list) and len(rows) > 0 and all(
+            isinstance(row, list) and len(row) == 2 and all(map(_is_finite_number, row))
+            for row in rows)  # (not "1", not true, not inf)
+        if not pairs or not all(low < high for low, high in rows):
             raise ProblemError(message)
         if opts.get("rng", False) and not _takes_rng(_function(opts["function"])):
             raise ProblemError(f"{where}: field 'rng' is true, so {opts['function']!r} is "
