@@ -136,10 +136,8 @@ def _run(args: argparse.Namespace) -> int:
         if values is not None and not _names(values):  # (an empty shell variable, say)
             return _fail(f"{flag} names nothing; leave it out to run the study's own selection")
     try:
-        study = study_mod.load(args.study)
-        study = study_mod.override(study, methods=_names(args.methods),
-                                   problems=_names(args.problems), runs=args.runs,
-                                   budget=args.budget, seed=args.seed)
+        study = study_mod.load_study(args.study, methods=args.methods, problems=args.problems,
+                                     runs=args.runs, budget=args.budget, seed=args.seed)
     except study_mod.StudyError as exc:
         return _fail(str(exc))
     requested = {m.lower() for m in _names(args.methods) or ()}

@@ -41,6 +41,9 @@ class ConfigChanged(Refused):
 
 @dataclass
 class Outcome:
+    """What :func:`run_study` did: runs planned, found stored (skipped), run now (executed)
+    and failed; its wall time and the results folder."""
+
     planned: int
     skipped: int
     executed: int
@@ -128,11 +131,17 @@ def check_compatible(tasks: list[dict[str, Any]], stored: dict) -> None:
         )
 
 
-def run_study(study: Study, out: str | Path, *, executor: str = "process",
+def run_study(study: Study, out: str | Path | None = None, *, executor: str = "process",
               workers: int | None = None, scheduler: str | None = None, fresh: bool = False,
               progress: bool = True, build_report: bool = True) -> Outcome:
+    """Run ``study`` into the folder ``out`` (default ``results/<study name>``), as
+    ``python -m harness run`` does: the stored runs of the same configuration are reused, a
+    changed configuration is :class:`ConfigChanged` (``fresh=True`` runs the selection again),
+    and the tables, figures and report are rebuilt (unless ``build_report=False``). Executors:
+    ``"serial"``, ``"process"`` (``workers``: default all cores) or ``"dask"`` (a LocalCluster,
+    or the cluster at ``scheduler``). Returns the counts and the folder."""
     started = time.perf_counter()
-    store = Store(out)
+    store = Store(Path("results") / study.name if out is None else out)
     tasks = study.tasks()
     version, commit = provenance.version(), provenance.git_commit()
     for task in tasks:

@@ -215,6 +215,28 @@ def load(name_or_path: str = "default") -> Study:
     return from_dict(data, name=path.stem, source=_source_name(path))
 
 
+def load_study(name_or_path: str = "default", *, methods: str | list[str] | None = None,
+               problems: str | list[str] | None = None, runs: int | None = None,
+               budget: int | None = None, seed: int | None = None) -> Study:
+    """A study as ``python -m harness run NAME [flags]`` reads it: a shipped study's name or a
+    TOML file's path, then the flags' overrides (:func:`override`, with their meaning: the
+    reference method stays, ``budget`` replaces every problem's). ``methods`` and
+    ``problems`` take a list or a comma-separated string, like the flags. A list that names
+    nothing is refused, as the flags are (it would run the whole study)."""
+    study = load(name_or_path)
+    names = {}
+    for flag, value in (("methods", methods), ("problems", problems)):
+        if value is None:
+            continue
+        items = [value] if isinstance(value, str) else list(value)
+        names[flag] = [n.strip() for item in items for n in str(item).split(",") if n.strip()]
+        if not names[flag]:
+            raise StudyError(f"study {study.name!r}: {flag}={value!r} names nothing; leave "
+                             f"it out (None) to run the study's own selection")
+    return override(study, methods=names.get("methods"), problems=names.get("problems"),
+                    runs=runs, budget=budget, seed=seed)
+
+
 def _source_name(path: Path) -> str:
     """Where a study came from, as stored in ``study.json``: a shipped study by its place in
     the toolkit (``harness/studies/default.toml``, the same in every checkout, so that a rerun
