@@ -13,7 +13,7 @@ Fig. 6 ranges. Writes to ``--out``:
 * ``landscape.png`` — log-spaced 2-D slices of J through the tuned optimum, over (M_d, B_d)
   and over (B_d, K_d); unstable points are grey;
 * ``passive_vs_active.csv`` and ``landscape.csv`` — the numbers behind them, with the version,
-  seed and budget;
+  commit, seed and budget;
 * ``hardware.csv`` — how the tuning depends on the hardware's lags and straps, which the seed
   does not give (:data:`HARDWARE`): J at the seed's and the tuned parameters on each variant,
   IZOA's optimum tuned anew on it, and one tuned on all of them at once (the robust task).
@@ -205,8 +205,10 @@ def main(argv=None):
               f"{r['J']:>9.3f}")
     print("seed (Fig. 6, ranges of |T_int|): hip 38–74 -> 7–54 N·m, knee 56–93 -> 12–56 N·m")
     args.out.mkdir(parents=True, exist_ok=True)
-    meta = {"version": __version__, "scenario": args.scenario, "method": "izoa",
-            "budget": args.budget, "seed": args.seed}
+    from harness.provenance import git_commit
+
+    meta = {"version": __version__, "commit": git_commit(), "scenario": args.scenario,
+            "method": "izoa", "budget": args.budget, "seed": args.seed}
     frame = pd.DataFrame(rows)
     frame.insert(0, "meta", json.dumps(meta))
     frame.to_csv(args.out / "passive_vs_active.csv", index=False)
