@@ -806,6 +806,8 @@ def advance(x, k, n_sub, adm, sp, table, active, acc, trace, work):
 
 @njit(cache=True, parallel=True)
 def _advance_blocks(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work):
+    """:func:`advance_batch` of more than one block, the blocks spread over the threads."""
+    _check_workspace(work, x.shape[0])
     n = x.shape[0]
     no_trace = np.empty((0, N_TRACE))
     for b in prange((n + LANES - 1) // LANES):
@@ -828,18 +830,29 @@ def _advance_range(lo, hi, x, k, status, n_sub, adm, sp, tables, scen, active, a
                        trace, work)
 
 
-@njit(cache=True)
 def advance_batch(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work):
     """Advance every running episode i (scenario ``scen[i]``) by up to ``n_sub`` steps: the
     episodes go, in index order, into blocks of LANES, and the blocks are spread over the
     threads (one block runs on this thread: no thread start-up). ``work`` is scratch
-    (:func:`new_workspace` of as many episodes). Arrays are updated in place."""
-    _check_workspace(work, x.shape[0])
+    (:func:`new_workspace` of as many episodes). Arrays are updated in place.
+
+    The choice between the two kernels is made here, in Python, because a ``parallel=True``
+    kernel must not be called from another cached one: the caller's cache entry can then lack
+    numba's start-up of the threading layer, and a later process that loads it crashes
+    (numba issue #8578; it happens when the caller is compiled in a process that loaded the
+    parallel kernel from the cache, as two processes compiling at once do)."""
     if x.shape[0] <= LANES:
-        _advance_range(0, x.shape[0], x, k, status, n_sub, adm, sp, tables, scen, active, acc,
-                       np.empty((0, N_TRACE)), work[0])
+        _advance_one_block(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work)
     else:
         _advance_blocks(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work)
+
+
+@njit(cache=True)
+def _advance_one_block(x, k, status, n_sub, adm, sp, tables, scen, active, acc, work):
+    """:func:`advance_batch` of at most one block, on this thread."""
+    _check_workspace(work, x.shape[0])
+    _advance_range(0, x.shape[0], x, k, status, n_sub, adm, sp, tables, scen, active, acc,
+                   np.empty((0, N_TRACE)), work[0])
 
 
 @njit(cache=True)
@@ -994,16 +1007,20 @@ def _step_range(lo, hi, actions, log_lo, log_span, action, x, k, status, n_sub, 
 @njit(cache=True, parallel=True)
 def _step_blocks(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot,
                  acc, work, phase_rate, high, restart, centre, rewards, obs, flags):
+    """:func:`env_step` of more than one block, the blocks spread over the threads."""
     n = x.shape[0]
+    _check_workspace(work, n)
+    bad = first_bad_action(actions, status, 0, n)
+    if bad >= 0:
+        return bad, 0
     ended = np.zeros((n + LANES - 1) // LANES, np.int64)
     for b in prange(ended.shape[0]):
         ended[b] = _step_range(b * LANES, min(n, (b + 1) * LANES), actions, log_lo, log_span,
                                action, x, k, status, n_sub, adm, sp, tables, slot, acc, work[b],
                                phase_rate, high, restart, centre, rewards, obs, flags)
-    return ended.sum()
+    return -1, ended.sum()
 
 
-@njit(cache=True)
 def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot, acc,
              work, phase_rate, high, restart, centre, rewards, obs, flags):
     """One control step of every episode: take the actions (:func:`set_actions`), advance
@@ -1013,21 +1030,25 @@ def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, ta
     and the rows of ``flags`` (:data:`F_TERMINATED`: failed, :data:`F_TRUNCATED`: at its
     horizon, :data:`F_ENDED`: either, :data:`F_STABLE`: not failed). All of it block by block,
     the blocks spread over the threads as in :func:`advance_batch`. Returns (the first running
-    episode whose action is not finite, or −1 — then nothing changed; the number ended)."""
+    episode whose action is not finite, or −1 — then nothing changed; the number ended).
+    Chosen in Python between the two kernels, for the reason :func:`advance_batch` gives."""
+    kernel = _step_one_block if x.shape[0] <= LANES else _step_blocks
+    return kernel(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot,
+                  acc, work, phase_rate, high, restart, centre, rewards, obs, flags)
+
+
+@njit(cache=True)
+def _step_one_block(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables,
+                    slot, acc, work, phase_rate, high, restart, centre, rewards, obs, flags):
+    """:func:`env_step` of at most one block, on this thread."""
     n = x.shape[0]
     _check_workspace(work, n)
     bad = first_bad_action(actions, status, 0, n)
     if bad >= 0:
         return bad, 0
-    if n <= LANES:
-        n_ended = _step_range(0, n, actions, log_lo, log_span, action, x, k, status, n_sub, adm,
-                              sp, tables, slot, acc, work[0], phase_rate, high, restart, centre,
-                              rewards, obs, flags)
-    else:
-        n_ended = _step_blocks(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp,
-                               tables, slot, acc, work, phase_rate, high, restart, centre,
-                               rewards, obs, flags)
-    return -1, n_ended
+    return -1, _step_range(0, n, actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp,
+                           tables, slot, acc, work[0], phase_rate, high, restart, centre,
+                           rewards, obs, flags)
 
 
 @njit(cache=True)

@@ -87,6 +87,62 @@ def test_make_in_a_fresh_interpreter():
     assert out.stdout.strip() == "True"
 
 
+def _parallel_kernels(module):
+    return {name for name, f in vars(module).items()
+            if hasattr(f, "targetoptions") and f.targetoptions.get("parallel")}
+
+
+def test_no_compiled_function_calls_a_parallel_kernel():
+    # numba issue #8578: a cached function that calls a parallel=True one can be cached
+    # without the threading layer's start-up, and segfaults in the next process that loads it
+    from exo_env import dynamics
+
+    parallel = _parallel_kernels(dynamics)
+    assert parallel  # (the threaded kernels exist: otherwise this checks nothing)
+    for name, f in vars(dynamics).items():
+        if hasattr(f, "py_func"):
+            called = parallel & set(f.py_func.__code__.co_names)
+            assert not called, f"{name} (compiled) calls the parallel kernel(s) {called}"
+
+
+_CACHE_WORKLOAD = """
+import numpy as np
+from exo_env import AdmittanceTask
+from exo_env.envs import ExoAdmittanceEnv, ExoAdmittanceVectorEnv
+vec, single = ExoAdmittanceVectorEnv(20), ExoAdmittanceEnv()
+vec.reset(seed=0)
+single.reset(seed=0)
+r = [vec.step(np.full((20, 3), 0.3))[1].sum() for _ in range(3)]
+r.append(single.step(np.full(3, -0.2))[1])
+r.extend(AdmittanceTask()(np.tile([2.0, 12.0, 52.0], (20, 1)))[:1])
+print(repr([float(v) for v in r]))
+"""
+
+
+def test_kernels_load_from_a_cache_written_in_any_order(tmp_path):
+    # the order that made a cached kernel crash: the parallel kernels cached by one process,
+    # their callers compiled in another that loaded them, then a third process loading it all
+    from exo_env import dynamics
+
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+
+    def run():
+        out = subprocess.run([sys.executable, "-c", _CACHE_WORKLOAD], capture_output=True,
+                             text=True, timeout=300, env=env)
+        assert out.returncode == 0, (out.returncode, out.stderr[-2000:])
+        return out.stdout
+
+    first = run()  # compiles everything
+    keep = tuple(f"dynamics.{name}-" for name in _parallel_kernels(dynamics))
+    files = list(tmp_path.rglob("*.nb[ic]"))
+    assert any(f.name.startswith(keep) for f in files)
+    for f in files:
+        if not f.name.startswith(keep):
+            f.unlink()
+    assert run() == first  # compiles the rest, the parallel kernels loaded from the cache
+    assert run() == first  # loads everything
+
+
 @pytest.mark.parametrize("env_id", ["ExoAdmittance-v0", "ExoAdmittanceTuning-v0"])
 @pytest.mark.parametrize("kwargs", [{}, {"per_joint": True, "render_mode": "rgb_array"},
                                     {"scenario": "sample"}])
@@ -562,7 +618,7 @@ def test_vector_env_info_masks_are_read_only_and_cannot_change_the_autoreset():
 
 def test_every_kind_of_step_runs_one_compiled_kernel():
     # numba compiles a kernel once per argument type, and a read-only mask is another type: a
-    # second signature of env_step would be a second compile (~15 s with a cold cache)
+    # second signature of a step kernel would be a second compile (~15 s with a cold cache)
     from exo_env import dynamics
 
     vec = ExoAdmittanceVectorEnv(20)  # (more than one block: the threaded path)
@@ -585,7 +641,8 @@ def test_every_kind_of_step_runs_one_compiled_kernel():
     single.reset(seed=0)
     single.step(single.action_space.sample())
     assert ended > 0
-    assert len(dynamics.env_step.signatures) == 1, dynamics.env_step.signatures
+    for kernel in (dynamics._step_blocks, dynamics._step_one_block):
+        assert len(kernel.signatures) == 1, kernel.signatures
 
 
 def test_a_scenario_that_fails_to_load_leaves_the_slot_counts_as_they_were(monkeypatch):
