@@ -267,7 +267,7 @@ class Simulation:
     Fixed-step RK4 at ``dt`` = 1 ms. The fastest mode of the coupled system, the admittance loop
     against the straps' hip stiffness (≈ 6 100 N·m/rad, see :class:`Straps`), runs at
     √((K_d + k_hip)/M_d) ≈ 250 rad/s at M_d = 0.1: |λ·dt| ≈ 0.25 against RK4's stability limit of
-    2.8. Tests check that halving dt changes J by less than 0.1 % (measured: below 0.001 %).
+    2.8. Tests check that halving dt changes J by less than 0.001 % (measured: below 0.0001 %).
     The episode lasts ``strides`` prescribed strides.
 
     Instability: the run stops when the state is non-finite, a joint angle (wearer's or
@@ -344,6 +344,18 @@ class Weights:
             raise ValueError("Weights: rho_error and rho_torque cannot both be zero")
 
 
+def _check_fields(obj, names, prefix: str) -> None:
+    """A ValueError naming the first of ``names`` that is not a field of the dataclass ``obj``
+    (as ``prefix + name``, the keyword given) and the valid ones: dataclasses.replace's
+    TypeError names neither the part nor them."""
+    valid = [f.name for f in dataclasses.fields(obj)]
+    unknown = [n for n in names if n not in valid]
+    if unknown:
+        given = f" ({prefix}{unknown[0]})" if prefix else ""
+        raise ValueError(f"{type(obj).__name__} has no field {unknown[0]!r}{given}; valid "
+                         f"fields: {', '.join(valid)}")
+
+
 @dataclass(frozen=True)
 class Scenario:
     """One complete simulated experiment: who wears what, walking which gait, for how long."""
@@ -387,11 +399,16 @@ class Scenario:
                 nested.setdefault(part, {})[sub] = value
             else:
                 top[key] = value
+        parts = [f.name for f in dataclasses.fields(self)
+                 if dataclasses.is_dataclass(getattr(self, f.name))]
         for part, subs in nested.items():
-            if not hasattr(self, part):
-                raise ValueError(f"Scenario has no part {part!r}")
+            if part not in parts:
+                raise ValueError(f"Scenario has no part {part!r}; valid parts: {', '.join(parts)}")
+            _check_fields(getattr(self, part), subs, f"{part}__")
             top[part] = dataclasses.replace(getattr(self, part), **subs)
+        _check_fields(self, top, "")
         return dataclasses.replace(self, **top)
+
 
     @classmethod
     def sample(cls, rng, name: str = "sampled") -> Scenario:

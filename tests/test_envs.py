@@ -667,8 +667,11 @@ def test_vector_env_shares_packed_scenarios():
     assert env._ep.tables.shape[0] == 1  # one reference table for 16 nominal episodes
     env.reset(options={"scenario": "sample"})
     assert env._ep.tables.shape[0] <= 16
-    env.reset()
+    in_use = sum(u > 0 for u in env._ep._users)
+    assert 1 < in_use == len(set(env._ep.slot)) <= 16  # 16 draws, each episode its own slot
+    env.reset()  # all nominal again: one slot serves the 16, the drawn ones are freed
     assert env._ep.tables.shape[0] <= 16
+    assert sum(u > 0 for u in env._ep._users) == 1 and len(set(env._ep.slot)) == 1
 
 
 def test_vector_env_rejects_actions_of_the_wrong_shape():

@@ -254,12 +254,11 @@ def test_a_name_lookup_that_hangs_is_given_up_after_the_probe_timeout(monkeypatc
 
     monkeypatch.setattr(executors, "PROBE_TIMEOUT", 0.3)
     monkeypatch.setattr(executors.socket, "getaddrinfo", hanging)
-    started = time.monotonic()
-    try:
+    try:  # (had the probe waited for the resolver, its "released" error would be raised)
         with pytest.raises(executors.ExecutorUnavailable,
                            match=r"no answer from scheduler\.example:8786 within 0\.3 s"):
             executors.make("dask", scheduler="scheduler.example:8786").start()
-        assert time.monotonic() - started < 5
+        assert not release.is_set()
     finally:
         release.set()
 
@@ -917,14 +916,15 @@ def test_a_run_that_always_kills_its_worker_fails_alone_after_the_attempt_limit(
 # Nothing lost, nothing made up
 
 
-def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path):
+@pytest.mark.parametrize("executor", ["serial", "process"])
+def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path, executor):
     path = write_study(tmp_path, "kill", KILL_STUDY)
     total = 8 * 5
     run_quick(path, tmp_path / "whole")
 
     out = tmp_path / "killed"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "harness", "run", str(path), "--executor", "serial",
+        [sys.executable, "-m", "harness", "run", str(path), "--executor", executor,
          "--out", str(out), "--no-progress"],
         cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     log = out / "runs.jsonl"
@@ -979,6 +979,11 @@ def test_ctrl_c_of_a_local_dask_run_prints_one_message_and_no_worker_traceback(t
     assert [line for line in err.splitlines() if line.strip()] == [
         f"interrupted: {finished} of the 200 runs are stored in {out}; run the same command "
         f"again to resume"]
+    # resumed (here serially), it ends with the results of an uninterrupted run
+    path = tmp_path / "ctrl_c.toml"
+    assert run_quick(path, out).executed == 200 - finished
+    run_quick(path, tmp_path / "whole")
+    assert_same_results(tmp_path / "whole", out)
 
 
 @pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads /proc (Linux)")
@@ -1018,16 +1023,24 @@ def test_a_failed_or_hung_local_cluster_start_gives_back_ctrl_c(monkeypatch):
         executors._start_local_cluster(2)
     assert signal.getsignal(signal.SIGINT) is before
 
-    monkeypatch.setattr(distributed, "LocalCluster", lambda **options: time.sleep(30))
+    release, returned = threading.Event(), threading.Event()
+
+    def hung(**options):  # a start that never forks a worker (until the test ends)
+        release.wait(60)
+        returned.set()
+
+    monkeypatch.setattr(distributed, "LocalCluster", hung)
     monkeypatch.setattr(executors, "FORK_WAIT", 0.05)
     timers = [threading.Timer(delay, os.kill, (os.getpid(), signal.SIGINT))
               for delay in (0.3, 0.4)]
     for timer in timers:
         timer.start()
-    start = time.monotonic()
-    with pytest.raises(KeyboardInterrupt):
-        executors._start_local_cluster(2)
-    assert time.monotonic() - start < 5  # not the 30 s of the hung start
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            executors._start_local_cluster(2)
+        assert not returned.is_set()  # interrupted while the start still hung
+    finally:
+        release.set()
     assert signal.getsignal(signal.SIGINT) is before
 
 

@@ -114,7 +114,7 @@ def test_energy_conserved_in_the_compiled_integrator():
     k, status = D.advance(x, 0, free.n_steps, np.ones(6), sp, table, False, acc,
                           np.empty((0, D.N_TRACE)), D.new_workspace())
     assert status == D.FINISHED and k == free.n_steps
-    assert abs(energy(x) - e0) < 1e-6 * abs(e0)
+    assert abs(energy(x) - e0) < 1e-10 * abs(e0)  # (RK4: 7e-13; a third-order scheme: 2.5e-7)
 
 
 # --- the admittance filter ---------------------------------------------------------------------
@@ -164,20 +164,22 @@ def test_admittance_yields_to_the_wearer():
 
 
 @pytest.mark.parametrize("scenario", ["nominal", "fast-cadence"])
-@pytest.mark.parametrize("params", [None, (2.0, 12.0, 52.0), (1.0, 17.0, 130.0)])
+@pytest.mark.parametrize("params", [None, (2.0, 12.0, 52.0), (1.0, 17.0, 130.0),
+                                    (2.0, 12.0, 52.0, 1.0, 17.0, 130.0),  # hip ≠ knee
+                                    (1.0, 17.0, 130.0, 2.0, 12.0, 52.0)])
 def test_fast_kernel_agrees_with_scipy_reference(scenario, params):
-    task = exo_env.AdmittanceTask(scenario)
+    task = exo_env.AdmittanceTask(scenario, per_joint=params is not None and len(params) == 6)
     fast = task.rollout(params).metrics["J"]
     slow = ReferenceModel(exo_env.SCENARIOS[scenario]).cost(
         None if params is None else np.array(params))
-    assert fast == pytest.approx(slow, rel=1e-4)  # stated tolerance: 0.01 %
+    assert fast == pytest.approx(slow, rel=1e-5)  # stated tolerance: 0.001 % (measured 1.5e-6)
 
 
 @pytest.mark.parametrize("params", [(2.0, 12.0, 52.0), (0.8, 15.0, 120.0), (50.0, 100.0, 10.0)])
-def test_halving_the_step_changes_J_by_less_than_0_1_percent(params):
+def test_halving_the_step_changes_J_by_less_than_0_001_percent(params):
     coarse = exo_env.AdmittanceTask(NOMINAL)
     fine = exo_env.AdmittanceTask(NOMINAL.replace(sim__dt=5e-4))
-    assert fine(np.array(params)) == pytest.approx(coarse(np.array(params)), rel=1e-3)
+    assert fine(np.array(params)) == pytest.approx(coarse(np.array(params)), rel=1e-5)  # (6e-7)
 
 
 # --- robustness: finite everywhere, penalties, errors ------------------------------------------
@@ -457,6 +459,20 @@ def test_robust_task_with_scenarios_of_different_horizons():
     p = np.array([[2.0, 12.0, 52.0], [5.0, 30.0, 100.0]])
     expected = np.mean([exo_env.AdmittanceTask(n)(p) for n in names], axis=0)
     assert np.allclose(exo_env.AdmittanceTask(names)(p), expected, rtol=1e-12)
+
+
+@pytest.mark.parametrize("changes, words", [
+    ({"straps__stifness": (1.0, 1.0)}, ["Straps has no field 'stifness'", "straps__stifness",
+                                        "valid fields: stiffness, damping"]),
+    ({"strap__stiffness": (1.0, 1.0)}, ["no part 'strap'", "valid parts:", "straps", "wearer"]),
+    ({"n_stepz": 3}, ["Scenario has no field 'n_stepz'", "valid fields: name, leg"]),
+])
+def test_a_misspelt_scenario_field_is_named_with_the_valid_ones(changes, words):
+    with pytest.raises(ValueError) as info:
+        NOMINAL.replace(**changes)
+    for word in words:
+        assert word in str(info.value)
+    assert NOMINAL.replace(straps__stiffness=(1.0, 2.0), name="x").straps.stiffness == (1.0, 2.0)
 
 
 def test_an_episode_shorter_than_one_step_is_refused():

@@ -7,6 +7,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 
+import torch  # noqa: E402  (a dependency of stable_baselines3)
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor  # noqa: E402
 
 import exo_env  # noqa: E402, F401  (registers the environments)
@@ -106,15 +107,28 @@ def test_exo_vec_env_per_env_reset_options_and_attributes():
         ours.step(bad)
 
 
-def test_ppo_learns_on_exo_vec_env():
+def test_ppo_trains_on_exo_vec_env_and_a_seed_repeats_the_training():
+    # (what PPO reaches on the task is the harness's RL baseline, measured by the studies; 1 024
+    # steps are too few to learn anything: this checks that SB3 trains on the adapter)
     from stable_baselines3 import PPO
 
-    env = VecMonitor(ExoVecEnv(8))
-    model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=0, device="cpu")
-    model.learn(1024)
+    def train():
+        env = VecMonitor(ExoVecEnv(8))
+        model = PPO("MlpPolicy", env, n_steps=32, batch_size=64, n_epochs=1, seed=0,
+                    device="cpu")
+        before = [w.detach().clone() for w in model.policy.parameters()]
+        model.learn(1024)
+        return env, model, before
+
+    env, model, before = train()
     assert model.num_timesteps >= 1024
+    after = list(model.policy.parameters())
+    assert any(not torch.equal(b, a) for b, a in zip(before, after))  # the updates happened
     # the untrained policy's wide actions end episodes: VecMonitor saw them, with finite returns
     assert len(model.ep_info_buffer) > 0
     assert all(np.isfinite(ep["r"]) and ep["l"] > 0 for ep in model.ep_info_buffer)
     actions, _ = model.predict(env.reset(), deterministic=True)
-    assert actions.shape == (8, 3) and np.all(np.abs(actions) <= 1)
+    assert actions.shape == (8, 3)
+    _, again, _ = train()
+    for a, b in zip(after, again.policy.parameters()):
+        assert torch.equal(a, b)  # the same seed, the same weights
