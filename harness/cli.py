@@ -25,13 +25,6 @@ from harness import executors
 DEFAULT_STUDY = "default"
 
 
-def _names(values: list[str] | None) -> list[str] | None:
-    """``--methods a b`` and ``--methods a,b`` both give ["a", "b"]."""
-    if values is None:
-        return None
-    return [v for value in values for v in value.split(",") if v]
-
-
 def _int_at_least(minimum: int):
     """An argparse type: an integer no smaller than ``minimum``."""
 
@@ -133,14 +126,14 @@ def _run(args: argparse.Namespace) -> int:
         executor = "dask"
     executor = executor or "process"
     for flag, values in (("--methods", args.methods), ("--problems", args.problems)):
-        if values is not None and not _names(values):  # (an empty shell variable, say)
+        if values is not None and not study_mod.split_names(values):  # (an empty variable)
             return _fail(f"{flag} names nothing; leave it out to run the study's own selection")
     try:
         study = study_mod.load_study(args.study, methods=args.methods, problems=args.problems,
                                      runs=args.runs, budget=args.budget, seed=args.seed)
     except study_mod.StudyError as exc:
         return _fail(str(exc))
-    requested = {m.lower() for m in _names(args.methods) or ()}
+    requested = {m.lower() for m in study_mod.split_names(args.methods) or ()}
     if requested and study.reference.lower() not in requested:
         print(f"--methods: added {study.reference}, the study's reference (every other method "
               f"is compared with it)", file=sys.stderr)

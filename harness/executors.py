@@ -152,7 +152,7 @@ class ProcessExecutor(_Executor):
     def _start(self, size: int) -> ProcessPoolExecutor:
         context = multiprocessing.get_context("spawn")
         self._pool = ProcessPoolExecutor(size, mp_context=context,
-                                         initializer=worker.init_worker)
+                                         initializer=worker.init_pool_worker)
         self._size = size
         return self._pool
 

@@ -226,15 +226,23 @@ def load_study(name_or_path: str = "default", *, methods: str | list[str] | None
     study = load(name_or_path)
     names = {}
     for flag, value in (("methods", methods), ("problems", problems)):
-        if value is None:
+        names[flag] = split_names(value)
+        if names[flag] is None:
             continue
-        items = [value] if isinstance(value, str) else list(value)
-        names[flag] = [n.strip() for item in items for n in str(item).split(",") if n.strip()]
         if not names[flag]:
             raise StudyError(f"study {study.name!r}: {flag}={value!r} names nothing; leave "
                              f"it out (None) to run the study's own selection")
     return override(study, methods=names.get("methods"), problems=names.get("problems"),
                     runs=runs, budget=budget, seed=seed)
+
+
+def split_names(value: str | list[str] | None) -> list[str] | None:
+    """Names given as a comma-separated string or a list (whose items may hold commas too, as
+    ``--methods a,b c`` gives), stripped; None stays None."""
+    if value is None:
+        return None
+    items = [value] if isinstance(value, str) else list(value)
+    return [n.strip() for item in items for n in str(item).split(",") if n.strip()]
 
 
 def _source_name(path: Path) -> str:

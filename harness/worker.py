@@ -38,6 +38,7 @@ import json
 import math
 import os
 import sys
+import threading
 import time
 import traceback
 from typing import Any
@@ -45,6 +46,8 @@ from typing import Any
 import numpy as np
 
 from harness import methods, problems, seeding
+
+PARENT_POLL_S = 1.0  # how often a pool worker checks that its parent is alive
 
 
 def init_worker() -> None:
@@ -57,6 +60,21 @@ def init_worker() -> None:
         os.environ["NUMBA_NUM_THREADS"] = "1"
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
+
+
+def init_pool_worker() -> None:
+    """:func:`init_worker`, and leave when the process that started the pool is gone: a
+    ``harness run`` killed outright (SIGKILL, the OOM killer) cannot stop its pool, whose
+    workers would otherwise wait for tasks forever. (Every run they finished is stored.)"""
+    init_worker()
+    parent = os.getppid()
+
+    def watch() -> None:
+        while os.getppid() == parent:
+            time.sleep(PARENT_POLL_S)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="harness-parent-watch", daemon=True).start()
 
 
 def execute_in_worker(task: dict[str, Any]) -> dict[str, Any]:

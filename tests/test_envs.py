@@ -95,14 +95,21 @@ def _parallel_kernels(module):
 def test_no_compiled_function_calls_a_parallel_kernel():
     # numba issue #8578: a cached function that calls a parallel=True one can be cached
     # without the threading layer's start-up, and segfaults in the next process that loads it
-    from exo_env import dynamics
+    import importlib
+    import pkgutil
 
-    parallel = _parallel_kernels(dynamics)
+    import metaheuristics
+
+    modules = [importlib.import_module(m.name) for package in (exo_env, metaheuristics)
+               for m in pkgutil.walk_packages(package.__path__, package.__name__ + ".")
+               if not m.name.endswith("__main__")]
+    parallel = set().union(*map(_parallel_kernels, modules))
     assert parallel  # (the threaded kernels exist: otherwise this checks nothing)
-    for name, f in vars(dynamics).items():
-        if hasattr(f, "py_func"):
-            called = parallel & set(f.py_func.__code__.co_names)
-            assert not called, f"{name} (compiled) calls the parallel kernel(s) {called}"
+    for module in modules:
+        for name, f in vars(module).items():
+            if hasattr(f, "py_func"):
+                called = parallel & set(f.py_func.__code__.co_names)
+                assert not called, f"{module.__name__}.{name} calls the parallel kernel {called}"
 
 
 _CACHE_WORKLOAD = """

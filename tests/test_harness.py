@@ -159,6 +159,7 @@ bounds = [[-1.0, 1.0], [-1.0, 1.0]]
     (SMALL + "[options.pso]\nw_end = 0.5\n[options.PSO]\nw_end = 0.9\n", [],
      ["options.pso", "options.PSO", "same method"]),
     (SMALL, ["--methods", ""], ["--methods names nothing"]),
+    (SMALL, ["--methods", " "], ["--methods names nothing"]),
     (SMALL, ["--problems", ","], ["--problems names nothing"]),
     (SMALL.replace('"F8"', '"mine"') + '[problem.mine]\nkind = "exo"\nscenario = 5\n', [],
      ["problem 'mine'", "'scenario' must be a scenario name or a list", "5"]),
@@ -246,19 +247,20 @@ def test_a_silent_scheduler_address_is_given_up_after_the_probe_timeout(monkeypa
 
 
 def test_a_name_lookup_that_hangs_is_given_up_after_the_probe_timeout(monkeypatch):
-    release = threading.Event()
+    release, returned = threading.Event(), threading.Event()
 
     def hanging(*args, **kwargs):  # a resolver that never answers (until the test ends)
         release.wait(60)
+        returned.set()
         raise socket.gaierror("released")
 
     monkeypatch.setattr(executors, "PROBE_TIMEOUT", 0.3)
     monkeypatch.setattr(executors.socket, "getaddrinfo", hanging)
-    try:  # (had the probe waited for the resolver, its "released" error would be raised)
+    try:
         with pytest.raises(executors.ExecutorUnavailable,
                            match=r"no answer from scheduler\.example:8786 within 0\.3 s"):
             executors.make("dask", scheduler="scheduler.example:8786").start()
-        assert not release.is_set()
+        assert not returned.is_set()  # given up while the lookup still hung
     finally:
         release.set()
 
@@ -441,6 +443,8 @@ def test_methods_flag_says_when_it_adds_the_reference_and_a_stored_study_shows_n
     assert "(2 already stored, 0 run now" in captured.out
     assert "--methods: added izoa" in captured.err and "2/2" not in captured.err
     assert cli.main([*args, "--methods", "izoa,pso"]) == 0  # the reference named: no notice
+    assert "--methods: added" not in capsys.readouterr().err
+    assert cli.main([*args, "--methods", "pso, izoa"]) == 0  # (spaces after the commas)
     assert "--methods: added" not in capsys.readouterr().err
 
 
@@ -916,7 +920,8 @@ def test_a_run_that_always_kills_its_worker_fails_alone_after_the_attempt_limit(
 # Nothing lost, nothing made up
 
 
-@pytest.mark.parametrize("executor", ["serial", "process"])
+@pytest.mark.parametrize("executor", ["serial", pytest.param("process", marks=pytest.mark.skipif(
+    not Path("/proc/self/status").exists(), reason="reads /proc (Linux)"))])
 def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path, executor):
     path = write_study(tmp_path, "kill", KILL_STUDY)
     total = 8 * 5
@@ -925,7 +930,7 @@ def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path, exe
     out = tmp_path / "killed"
     proc = subprocess.Popen(
         [sys.executable, "-m", "harness", "run", str(path), "--executor", executor,
-         "--out", str(out), "--no-progress"],
+         "--workers", "2", "--out", str(out), "--no-progress"],
         cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     log = out / "runs.jsonl"
     deadline = time.monotonic() + 60
@@ -933,10 +938,16 @@ def test_sigkill_mid_study_then_resume_equals_an_uninterrupted_run(tmp_path, exe
         if log.exists() and log.read_bytes().count(b"\n") >= 5:
             break
         time.sleep(0.005)
-    proc.send_signal(signal.SIGKILL)
+    workers = _spawned_children(proc.pid) if executor == "process" else []
+    proc.send_signal(signal.SIGKILL)  # the process only: its pool cannot be told to stop
     proc.wait()
     finished = log.read_bytes().count(b"\n")
     assert 0 < finished < total, "the kill did not land mid-study"
+    assert len(workers) == (2 if executor == "process" else 0)
+    deadline = time.monotonic() + 60  # (they look for their parent once a second)
+    while time.monotonic() < deadline and any(map(_running, workers)):
+        time.sleep(0.05)
+    assert not any(map(_running, workers)), "orphaned pool workers"
     with open(log, "ab") as handle:  # as if the kill had also cut a line in half
         handle.write(b'{"problem": {"name": "F1"}, "method": "izoa", "ru')
 
@@ -965,10 +976,10 @@ def test_ctrl_c_of_a_local_dask_run_prints_one_message_and_no_worker_traceback(t
         return log.read_bytes().count(b"\n") if log.exists() else 0
 
     wait_for(lambda: stored() >= 2)
-    first = _dask_workers(proc.pid)
+    first = _spawned_children(proc.pid)
     os.kill(first[0], signal.SIGKILL)  # its nanny starts another one
-    wait_for(lambda: len(set(_dask_workers(proc.pid)) - set(first)) == 1
-             and all(_ignores_sigint(pid) for pid in _dask_workers(proc.pid)))
+    wait_for(lambda: len(set(_spawned_children(proc.pid)) - set(first)) == 1
+             and all(_ignores_sigint(pid) for pid in _spawned_children(proc.pid)))
     now = stored()
     wait_for(lambda: stored() > now)
     os.killpg(proc.pid, signal.SIGINT)  # as Ctrl-C in a terminal does
@@ -993,7 +1004,7 @@ def test_ctrl_c_while_the_local_cluster_starts_stops_the_study(tmp_path):
     it from the start: they print nothing."""
     proc, out = _start_local_dask_study(tmp_path)
     deadline = time.monotonic() + 120
-    while len(workers := _dask_workers(proc.pid)) < 2 and proc.poll() is None:
+    while len(workers := _spawned_children(proc.pid)) < 2 and proc.poll() is None:
         assert time.monotonic() < deadline, "the Dask workers did not start"
         time.sleep(0.002)
     # both are forked, and take most of a second to start up (the cluster waits for them)
@@ -1086,8 +1097,17 @@ def _ignores_sigint(pid: int) -> bool:
     return False
 
 
-def _dask_workers(parent: int) -> list[int]:
-    """The process ids of the Dask worker processes that ``parent`` spawned."""
+def _running(pid: int) -> bool:
+    """Whether process ``pid`` exists and has not exited (a zombie has)."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def _spawned_children(parent: int) -> list[int]:
+    """The process ids of the worker processes (Dask's or a process pool's) that ``parent``
+    spawned."""
     found = []
     for stat in Path("/proc").glob("[0-9]*/stat"):
         with contextlib.suppress(OSError):
