@@ -126,6 +126,7 @@ print(repr([float(v) for v in r]))
 """
 
 
+@pytest.mark.slow  # (two cold compiles, 1–2 min: the static check above guards the pattern)
 def test_kernels_load_from_a_cache_written_in_any_order(tmp_path):
     # the order that made a cached kernel crash: the parallel kernels cached by one process,
     # their callers compiled in another that loaded them, then a third process loading it all
