@@ -409,7 +409,6 @@ class Scenario:
         _check_fields(self, top, "")
         return dataclasses.replace(self, **top)
 
-
     @classmethod
     def sample(cls, rng, name: str = "sampled") -> Scenario:
         """A seeded random patient (see ``exo_env.scenarios.sample_scenario``)."""
