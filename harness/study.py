@@ -224,16 +224,12 @@ def load_study(name_or_path: str = "default", *, methods: str | list[str] | None
     ``problems`` take a list or a comma-separated string, like the flags. A list that names
     nothing is refused, as the flags are (it would run the whole study)."""
     study = load(name_or_path)
-    names = {}
-    for flag, value in (("methods", methods), ("problems", problems)):
-        names[flag] = split_names(value)
-        if names[flag] is None:
-            continue
-        if not names[flag]:
-            raise StudyError(f"study {study.name!r}: {flag}={value!r} names nothing; leave "
+    names = {"methods": split_names(methods), "problems": split_names(problems)}
+    for flag, given in (("methods", methods), ("problems", problems)):
+        if names[flag] == []:
+            raise StudyError(f"study {study.name!r}: {flag}={given!r} names nothing; leave "
                              f"it out (None) to run the study's own selection")
-    return override(study, methods=names.get("methods"), problems=names.get("problems"),
-                    runs=runs, budget=budget, seed=seed)
+    return override(study, **names, runs=runs, budget=budget, seed=seed)
 
 
 def split_names(value: str | list[str] | None) -> list[str] | None:
