@@ -1021,8 +1021,8 @@ def observe(x, k, slot, tables, phase_rate, action, high, obs):
 
 
 @njit(cache=True)
-def _step_range(lo, hi, actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables,
-                slot, acc, work, phase_rate, high, restart, centre, rewards, obs, flags):
+def _step_range(lo, hi, actions, restart, rewards, obs, flags, log_lo, log_span, action, x, k,
+                status, n_sub, adm, sp, tables, slot, acc, work, phase_rate, high, centre):
     """:func:`env_step` of the episodes lo..hi−1 (at most LANES: one block, in ``work``, a row
     of the workspace). Returns how many of them ended."""
     _set_actions_range(actions, status, log_lo, log_span, action, adm, lo, hi)
@@ -1046,50 +1046,63 @@ def _step_range(lo, hi, actions, log_lo, log_span, action, x, k, status, n_sub, 
 
 
 @njit(cache=True, parallel=True)
-def _step_blocks(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot,
-                 acc, work, phase_rate, high, restart, centre, rewards, obs, flags):
+def _step_blocks(actions, restart, rewards, obs, flags, log_lo, log_span, action, x, k, status,
+                 n_sub, adm, sp, tables, slot, acc, work, phase_rate, high, centre):
     """:func:`env_step` of more than one block, the blocks spread over the threads."""
     n = x.shape[0]
     _check_workspace(work, n)
     bad = first_bad_action(actions, status, 0, n)
     if bad >= 0:
         return bad, 0
-    ended = np.zeros((n + LANES - 1) // LANES, np.int64)
+    # One parallel region only: np.zeros or .sum() here would each be another (numba turns
+    # them into parallel loops), and each costs a wake-up of the threads.
+    ended = np.empty((n + LANES - 1) // LANES, np.int64)
     for b in prange(ended.shape[0]):
-        ended[b] = _step_range(b * LANES, min(n, (b + 1) * LANES), actions, log_lo, log_span,
-                               action, x, k, status, n_sub, adm, sp, tables, slot, acc, work[b],
-                               phase_rate, high, restart, centre, rewards, obs, flags)
-    return -1, ended.sum()
-
-
-def env_step(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot, acc,
-             work, phase_rate, high, restart, centre, rewards, obs, flags):
-    """One control step of every episode: take the actions (:func:`set_actions`), advance
-    ``n_sub`` integration steps (:func:`advance_batch`), write each episode's reward −ΔJ (0 if
-    it was not running), restart the episodes flagged in ``restart`` (ended ones: they are not
-    advanced; action 0, admittance ``centre``), then write every observation (:func:`observe`)
-    and the rows of ``flags`` (:data:`F_TERMINATED`: failed, :data:`F_TRUNCATED`: at its
-    horizon, :data:`F_ENDED`: either, :data:`F_STABLE`: not failed). All of it block by block,
-    the blocks spread over the threads as in :func:`advance_batch`. Returns (the first running
-    episode whose action is not finite, or −1 — then nothing changed; the number ended).
-    Chosen in Python between the two kernels, for the reason :func:`advance_batch` gives."""
-    kernel = _step_one_block if x.shape[0] <= LANES else _step_blocks
-    return kernel(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot,
-                  acc, work, phase_rate, high, restart, centre, rewards, obs, flags)
+        ended[b] = _step_range(b * LANES, min(n, (b + 1) * LANES), actions, restart, rewards,
+                               obs, flags, log_lo, log_span, action, x, k, status, n_sub, adm,
+                               sp, tables, slot, acc, work[b], phase_rate, high, centre)
+    n_ended = 0
+    for b in range(ended.shape[0]):
+        n_ended += ended[b]
+    return -1, n_ended
 
 
 @njit(cache=True)
-def _step_one_block(actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables,
-                    slot, acc, work, phase_rate, high, restart, centre, rewards, obs, flags):
+def _step_one_block(actions, restart, rewards, obs, flags, log_lo, log_span, action, x, k, status,
+                    n_sub, adm, sp, tables, slot, acc, work, phase_rate, high, centre):
     """:func:`env_step` of at most one block, on this thread."""
     n = x.shape[0]
     _check_workspace(work, n)
     bad = first_bad_action(actions, status, 0, n)
     if bad >= 0:
         return bad, 0
-    return -1, _step_range(0, n, actions, log_lo, log_span, action, x, k, status, n_sub, adm, sp,
-                           tables, slot, acc, work[0], phase_rate, high, restart, centre,
-                           rewards, obs, flags)
+    return -1, _step_range(0, n, actions, restart, rewards, obs, flags, log_lo, log_span, action,
+                           x, k, status, n_sub, adm, sp, tables, slot, acc, work[0], phase_rate,
+                           high, centre)
+
+
+def step_kernel(n_episodes: int):
+    """The compiled kernel of :func:`env_step` for ``n_episodes`` episodes, for a caller that
+    steps the same episodes many times. Chosen in Python, for the reason
+    :func:`advance_batch` gives."""
+    return _step_one_block if n_episodes <= LANES else _step_blocks
+
+
+def env_step(actions, restart, rewards, obs, flags, log_lo, log_span, action, x, k, status, n_sub,
+             adm, sp, tables, slot, acc, work, phase_rate, high, centre):
+    """One control step of every episode: take the actions (:func:`set_actions`), advance
+    ``n_sub`` integration steps (:func:`advance_batch`), write each episode's reward −ΔJ (0 if
+    it was not running) into ``rewards``, restart the episodes flagged in ``restart`` (ended
+    ones: they are not advanced; action 0, admittance ``centre``), then write every observation
+    (:func:`observe`) into ``obs`` and the rows of ``flags`` (:data:`F_TERMINATED`: failed,
+    :data:`F_TRUNCATED`: at its horizon, :data:`F_ENDED`: either, :data:`F_STABLE`: not
+    failed). All of it block by block, the blocks spread over the threads as in
+    :func:`advance_batch`. Returns (the first running episode whose action is not finite, or
+    −1 — then nothing changed; the number ended). The arguments after ``flags`` are the
+    episodes' state, in the order of ``exo_env.envs._Episodes``' kernel state."""
+    return step_kernel(x.shape[0])(actions, restart, rewards, obs, flags, log_lo, log_span,
+                                   action, x, k, status, n_sub, adm, sp, tables, slot, acc, work,
+                                   phase_rate, high, centre)
 
 
 @njit(cache=True)

@@ -188,6 +188,16 @@ class _Episodes:
         # argument type, and a read-only array is another type)
         self._no_restart = np.zeros(n, dtype=bool)
         self._no_restart.flags.writeable = False
+        self._step_kernel = D.step_kernel(n)
+        self._kernel_state()
+
+    def _kernel_state(self):
+        """The state arguments of :func:`exo_env.dynamics.env_step`, in its order, held as one
+        tuple: a step passes them without looking each one up. Made again whenever one of them
+        is replaced (a new scenario slot, the step count)."""
+        self._state = (self._log_lo, self._log_span, self.action, self.x, self.k, self.status,
+                       self.n_sub, self.adm, self.sp, self.tables, self.slot, self.acc,
+                       self._work, self.phase_rate, self._high, self._centre_adm)
 
     # --- starting episodes ---------------------------------------------------------------------
     def start(self, index, scenarios):
@@ -206,13 +216,16 @@ class _Episodes:
         if isinstance(scenarios, Scenario):
             scenarios = [scenarios] * len(index)
         changed = False
-        for i, scenario in zip(index.tolist(), scenarios):
-            if scenario is not self.scenario[i]:  # (a restart of the same one keeps its slot)
-                self._assign(i, scenario)
-                changed = True
-        if changed:
-            first = self.scenario[0]
-            self.common = first if all(s is first for s in self.scenario) else None
+        try:
+            for i, scenario in zip(index.tolist(), scenarios):
+                if scenario is not self.scenario[i]:  # (a restart of the same one keeps its slot)
+                    changed = True
+                    self._assign(i, scenario)
+        finally:  # (also when one fails: those before it have their new slots)
+            if changed:
+                first = self.scenario[0]
+                self.common = first if all(s is first for s in self.scenario) else None
+                self._kernel_state()
         return index
 
     def _assign(self, i, scenario: Scenario):
@@ -332,11 +345,8 @@ class _Episodes:
         rewards = np.empty(n)
         obs = np.empty((n, D.OBS_P + self.dim), np.float32)
         flags = np.empty((4, n), dtype=bool)
-        i, n_ended = D.env_step(a, self._log_lo, self._log_span, self.action, self.x, self.k,
-                                self.status, self.n_sub, self.adm, self.sp, self.tables,
-                                self.slot, self.acc, self._work, self.phase_rate, self._high,
-                                self._no_restart if restart is None else restart,
-                                self._centre_adm, rewards, obs, flags)
+        i, n_ended = self._step_kernel(a, self._no_restart if restart is None else restart,
+                                       rewards, obs, flags, *self._state)
         if i >= 0:
             self._refuse(i, a)
         return rewards, obs, flags, n_ended

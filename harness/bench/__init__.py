@@ -57,8 +57,10 @@ Figures (``--only`` takes the group names in brackets):
           0.85 x the lower of its two readings (a shared host's second core comes and goes).
 
 The native vector env's target is its overhead over the bare integration kernel
-(``_Episodes.advance``) for the same control steps of 64 envs (10 integration steps each):
-at most 25 %; its ratio to ``SyncVectorEnv`` is reported beside it.
+(``_Episodes.advance``) for the same control steps of 64 envs (10 integration steps each), on
+one numba thread: at most 25 %. The same overhead on all of numba's threads (its denominator
+depends on how free the second core is) and the ratio to ``SyncVectorEnv`` are reported beside
+it.
 
 ``--quick`` (about 30 s) shrinks batches, repeats and the study; its figures are a smoke test,
 not the measurement; the full bench takes about 2 minutes on 2 cores. Exit status: 0 every

@@ -62,6 +62,7 @@ class Row:
     result: str = "INFO"  # PASS, FAIL, INFO (no target) or ERROR (could not be measured)
     repeats: str = ""
     note: str = ""
+    baseline_unit: str | None = None  # (None: the value's unit)
 
 
 @dataclass
@@ -148,7 +149,7 @@ def loadavg() -> str:
 def table(rows: Sequence[Row]) -> str:
     header = ("figure", "value", "baseline", "ratio", "target", "result")
     lines = [(r.figure, f"{fmt(r.value)} {r.unit}",
-              f"{fmt(r.baseline)} {r.unit if r.baseline is not None else ''}".strip(),
+              f"{fmt(r.baseline)} {_baseline_unit(r) if r.baseline is not None else ''}".strip(),
               f"{fmt(r.ratio)}x" if r.ratio is not None else "-", r.target, r.result)
              for r in rows]
     widths = [max(len(h), *(len(line[i]) for line in lines)) if lines else len(h)
@@ -157,6 +158,10 @@ def table(rows: Sequence[Row]) -> str:
     out = [line.format(*header), "-+-".join("-" * w for w in widths)]
     out += [line.format(*cells) for cells in lines]
     return "\n".join(out)
+
+
+def _baseline_unit(row: Row) -> str:
+    return row.unit if row.baseline_unit is None else row.baseline_unit
 
 
 def _num(x: float | None) -> str:

@@ -104,7 +104,11 @@ def _bench_vector_kernel(b: Bench) -> None:
     """The native vector env's step against the bare integration kernel it wraps, for the same
     control steps of the same episodes at the same parameters from a seeded reset: the env's
     overhead (actions, rewards, observations, flags, autoreset bookkeeping) in per cent of the
-    kernel."""
+    kernel. Judged on one numba thread, where both sides are this process's own work; on all
+    of numba's threads it is reported beside it: there the kernel's half of the work shrinks
+    only while the second core is free, so the same code reads anywhere from that figure to
+    several times it on a shared host (the capacity probe says how free it was)."""
+    import numba
     import numpy as np
 
     from exo_env.envs import ExoAdmittanceVectorEnv
@@ -132,24 +136,42 @@ def _bench_vector_kernel(b: Bench) -> None:
             elapsed += time.perf_counter() - start
         return elapsed
 
-    stepped(), bare()  # warm-up
+    def overhead(threads):
+        """(median overhead %, bare ms per control step, env/bare, the per-round spread)."""
+        default = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            stepped(), bare()  # warm-up
+            t_env, t_bare = [], []
+            for _ in range(rounds):
+                t_env.append(stepped())
+                t_bare.append(bare())
+        finally:
+            numba.set_num_threads(default)
+        env_s, bare_s = median(t_env), median(t_bare)
+        per_round = [100 * (e / k - 1) for e, k in zip(t_env, t_bare)]
+        return 100.0 * (env_s / bare_s - 1.0), bare_s * 1e3 / steps, env_s / bare_s, per_round
+
     rounds = max(20, 10 * s.repeats)
-    t_env, t_bare = [], []
-    for _ in range(rounds):
-        t_env.append(stepped())
-        t_bare.append(bare())
-    env_s, bare_s = median(t_env), median(t_bare)
-    overhead = 100.0 * (env_s / bare_s - 1.0)
+    threads = numba.get_num_threads()
+    what = (f"{steps} control steps of {s.vec_envs} envs x {{n_sub}} integration steps from a "
+            f"seeded reset, env.step against _Episodes.advance at the same actions (set "
+            f"untimed), median of {rounds} interleaved rounds")
+    one, bare_ms, ratio, per_round = overhead(1)
     n_sub = env._ep.n_sub
-    env.close()
     b.add(Row("vector_kernel_overhead", f"native vector env step, {s.vec_envs} envs, overhead "
-              f"over the bare kernel", overhead, "%", bare_s * 1e3 / steps,
-              "ms per control step of the bare kernel", env_s / bare_s, "<= 25 %",
-              judge(overhead <= 25.0), spread([100 * (e / k - 1) for e, k in zip(t_env, t_bare)]),
-              f"{steps} control steps of {s.vec_envs} envs x {n_sub} integration steps from a "
-              f"seeded reset, env.step against _Episodes.advance at the same actions (set "
-              f"untimed), median of {rounds} "
-              "interleaved rounds"))
+              f"over the bare kernel, 1 numba thread", one, "%", bare_ms,
+              "ms per control step of the bare kernel", ratio, "<= 25 %", judge(one <= 25.0),
+              spread(per_round), what.format(n_sub=n_sub), baseline_unit="ms"))
+    if threads > 1:
+        all_, bare_ms, ratio, per_round = overhead(threads)
+        b.add(Row("vector_kernel_overhead_threads", f"native vector env step, {s.vec_envs} envs, "
+                  f"overhead over the bare kernel, {threads} numba threads", all_, "%", bare_ms,
+                  "ms per control step of the bare kernel", ratio, "", "INFO", spread(per_round),
+                  what.format(n_sub=n_sub) + "; with the second core contended the bare "
+                  "kernel's time, the denominator, grows less than the env's fixed part "
+                  "shrinks: read it beside the capacity probe", baseline_unit="ms"))
+    env.close()
 
 
 #: One of the processes of :func:`_bench_side_by_side`: the native vector env, warmed up, then
