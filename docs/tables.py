@@ -2,6 +2,8 @@
 
     python docs/tables.py hilo            # gap to J* / unsafe trials per budget, per problem
     python docs/tables.py rl-admittance   # training and held-out J, unsafe trials, per problem
+    python docs/tables.py rl-admittance-long   # the same, at three times the budget
+    python docs/tables.py rl-curves       # median best J so far at points of the budget, both
     python docs/tables.py bench           # results/bench.csv as docs/performance.md shows it
 
 Reads only ``results/<study>/`` (runs.csv, safety.csv): what it prints is what the study stored.
@@ -67,6 +69,30 @@ def rl_admittance(folder: Path) -> str:
     return "\n".join(out)
 
 
+def rl_curves(folder: Path) -> str:
+    """The median over runs of the best J so far, at points of the budget, of each method of
+    ``rl-admittance`` and ``rl-admittance-long`` on exo."""
+    out = ["| study | method | " + " | ".join(f"{w:,} walks".replace(",", " ") for w in CHECKPOINTS)
+           + " |", "| --- | --- |" + " --- |" * len(CHECKPOINTS)]
+    for name in ("rl-admittance", "rl-admittance-long"):
+        curves = pd.read_csv(folder / name / "curves.csv")
+        curves = curves[curves["problem"] == "exo"]
+        for method, g in curves.groupby("method", sort=False):
+            cells = []
+            for walks in CHECKPOINTS:
+                if walks > g["evaluations"].max():
+                    cells.append("–")
+                    continue
+                so_far = g[g["evaluations"] <= walks].groupby("run")["best"].last()
+                cells.append(f"{so_far.median():.4f}")
+            out.append(f"| {name} | {method} | " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+#: the points of rl_curves, in walks (evaluations of exo)
+CHECKPOINTS = (1000, 2000, 3030, 6060, 9090)
+
+
 def bench(path: Path) -> str:
     rows = pd.read_csv(path, comment="#", keep_default_na=False)
 
@@ -88,10 +114,12 @@ def bench(path: Path) -> str:
     return "\n".join(out)
 
 
-TABLES = {"hilo": hilo, "rl-admittance": rl_admittance, "bench": bench}
+TABLES = {"hilo": hilo, "rl-admittance": rl_admittance, "rl-admittance-long": rl_admittance,
+          "rl-curves": rl_curves, "bench": bench}
 
 if __name__ == "__main__":
     if len(sys.argv) != 2 or sys.argv[1] not in TABLES:
         sys.exit(f"usage: python docs/tables.py {{{','.join(TABLES)}}}")
     name = sys.argv[1]
-    print(TABLES[name](RESULTS / ("bench.csv" if name == "bench" else name)))
+    where = {"bench": RESULTS / "bench.csv", "rl-curves": RESULTS}.get(name, RESULTS / name)
+    print(TABLES[name](where))
