@@ -29,6 +29,7 @@ import numpy as np
 import pandas as pd
 
 from harness import stats
+from harness.methods import policy_methods
 from harness.store import Store, StoreError, read_runs
 
 KEY = ["problem", "method", "run"]
@@ -73,7 +74,8 @@ def conclusions(folder: str | Path) -> Conclusions:
     if reference not in methods:
         reference = "izoa" if "izoa" in methods else methods[0]
     usable, _, _ = stats.split_runs(runs)
-    usable = stats.compared_values(usable, bool(settings.get("ties_at_target", True)))
+    usable = stats.compared_values(usable, bool(settings.get("ties_at_target", True)),
+                                   untied=policy_methods(methods, settings.get("method")))
     pairs = stats.pairwise(usable, reference)
     wtl = stats.win_tie_loss(pairs)
     fried = stats.friedman(usable, methods)

@@ -464,6 +464,21 @@ def get(name: str, variants: Mapping[str, Mapping[str, Any]] | None = None) -> M
                       "a study's [method.<name>] variant, or your own 'package.module:Name'")
 
 
+def policy_methods(names, variants: Mapping[str, Mapping[str, Any]] | None = None) -> set[str]:
+    """Those of ``names`` whose answer is not a point of the box (a learned policy, whose J
+    the best constant's J* does not bound). A name that cannot be resolved here (a user's
+    method not importable now) counts as answering with a point, as user methods do."""
+    out = set()
+    for name in names:
+        try:
+            entry = get(name, variants)
+        except MethodError:
+            continue
+        if not entry.answers_with_a_point:
+            out.add(name)
+    return out
+
+
 def user_method(path: str) -> Method:
     """The entry of your optimiser ``package.module:Name``: a class is an ask/tell optimiser,
     a function a ``minimize``-style one."""

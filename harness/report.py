@@ -45,6 +45,7 @@ import pandas as pd
 from harness import paper, plots, profiles, stats
 from harness import store as store_mod
 from harness.store import Store, atomic_write_csv, atomic_write_text, outside_selection, read_runs
+from harness.methods import policy_methods
 from harness.study import DEFAULT_REFERENCE
 
 
@@ -126,7 +127,8 @@ def _build(folder: Path, map_async, partial: bool) -> Path:
 
     usable, failed, refused = stats.split_runs(runs)
     ties_at_target = bool(settings.get("ties_at_target", True))
-    usable = stats.compared_values(usable, ties_at_target)  # adds value, value_of, ranked
+    usable = stats.compared_values(  # adds value, value_of, ranked
+        usable, ties_at_target, untied=policy_methods(methods, settings.get("method")))
     basis = stats.comparison_basis(usable)
     figures = folder / "figures"
     figures.mkdir(exist_ok=True)
@@ -575,6 +577,12 @@ class _Report:
         return list(self.usable.loc[known, "problem"])
 
     @cached_property
+    def untied(self) -> list[str]:
+        """The methods whose runs are never tied at the optimum (stats.compared_values)."""
+        free = policy_methods(self.methods, self.settings.get("method"))
+        return [m for m in self.methods if m in free]
+
+    @cached_property
     def tied(self) -> bool:
         """Whether values near a known optimum tie in the marks and ranks (stats.TIE_TOL)."""
         return bool(self.settings.get("ties_at_target", True) and len(self.known_optimum) > 0)
@@ -646,7 +654,11 @@ class _Report:
                     f"{stats.TIE_TOL:g}, so methods whose runs all reached the optimum tie, "
                     "however far below each went (the table's means and stds are of the values "
                     "themselves; the study file's `ties_at_target = false` turns this off). "
-                    f"Problems with a known optimum: {', '.join(known)}.", ""]
+                    f"Problems with a known optimum: {', '.join(known)}."
+                    + (f" The runs of {', '.join(f'`{m}`' for m in self.untied)} are not tied: "
+                       "their answer is a policy, not a point of the box, and the "
+                       "exoskeleton's f_opt, the best constant's J*, does not bound it."
+                       if self.untied else ""), ""]
         floor = stats.smallest_holm_p(pairs)
         if floor >= stats.ALPHA and (pairs["mark"].isin(["=", "n/a"])).all():
             out += [f"With {_run_counts(pairs)} runs per method, no mark can be + or −: the "

@@ -17,8 +17,10 @@ Definitions (also printed in report.md):
   the CEC benchmark reports count errors below 1e-8 as 0 for the same reason). It is the default
   success target, but not a target a study sets itself (``target``, ``target_tol``): that one
   only decides success. A study turns the ties off with ``ties_at_target = false``; problems
-  without a known optimum (the exoskeleton task) are compared as they are. The summary
-  statistics are those of the values themselves.
+  without a known optimum are compared as they are. On the exoskeleton problems f_opt is the
+  best-known J*, the best constant admittance's: it bounds the tuners, not a learned policy,
+  so the runs of a method whose answer is not a point of the box (``untied``) are ranked on
+  their values as they are. The summary statistics are those of the values themselves.
 - Per problem x method: mean, std (ddof = 1), best, median and worst of the compared values;
   on noisy problems also ``noisy_mean`` ... ``noisy_worst``, the same of the noisy ``best``
   (what the paper reports). The success rate (final best <= target) and, where a target
@@ -44,6 +46,7 @@ from __future__ import annotations
 import contextlib
 import gc
 import math
+from collections.abc import Collection
 
 import numpy as np
 import pandas as pd
@@ -81,10 +84,13 @@ def comparison_basis(usable: pd.DataFrame) -> pd.DataFrame:
     return basis.reset_index()[["problem", "noisy", "value_of", "missing_clean"]]
 
 
-def compared_values(usable: pd.DataFrame, ties_at_target: bool = True) -> pd.DataFrame:
+def compared_values(usable: pd.DataFrame, ties_at_target: bool = True,
+                    untied: Collection[str] = ()) -> pd.DataFrame:
     """``usable`` with the columns ``value`` (the number compared), ``value_of`` (its name) and
     ``ranked`` (what the tests and ranks use: ``value``, or f_opt + :data:`TIE_TOL` where the
-    value is at or below it and ``ties_at_target``; see the module docstring).
+    value is at or below it and ``ties_at_target``; see the module docstring). The runs of the
+    methods ``untied`` are ranked on their values as they are: f_opt is no optimum for them
+    (a learned policy against the best constant's J*; :func:`harness.methods.policy_methods`).
 
     Idempotent: a frame that already has ``value`` and ``ranked`` is returned as it is.
     """
@@ -96,7 +102,8 @@ def compared_values(usable: pd.DataFrame, ties_at_target: bool = True) -> pd.Dat
     ranked = value
     if ties_at_target:
         tie = _floats(usable, "f_opt") + TIE_TOL  # NaN where the optimum is unknown
-        ranked = np.where(value <= tie, tie, value)
+        bounded = ~usable["method"].isin(list(untied)).to_numpy()
+        ranked = np.where((value <= tie) & bounded, tie, value)
     return usable.assign(value=value, value_of=value_of, ranked=ranked)
 
 

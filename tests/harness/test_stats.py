@@ -154,6 +154,27 @@ def test_runs_within_1e_8_of_the_optimum_tie_in_the_marks_and_ranks_unless_the_s
     assert stats.pairwise(wide, "ref").set_index("problem").loc["P", "mark"] == "-"
 
 
+def test_a_learned_policy_below_the_best_constant_is_not_tied_at_it():
+    # P's f_opt stands for J*, the best constant's J: the tuner "ref" reaches it in every run,
+    # the policy "m" goes below it in every run
+    runs = _solved_runs(np.full(8, 1e-9), -0.05 * np.arange(1, 9))
+    tied = stats.pairwise(stats.compared_values(runs), "ref").set_index("problem")
+    assert tied.loc["P", "mark"] == "="  # floored at the optimum, as the tuners' values are
+    values = stats.compared_values(runs, untied={"m"})
+    policy = (values["problem"] == "P") & (values["method"] == "m")
+    np.testing.assert_array_equal(values.loc[policy, "ranked"], runs.loc[policy, "best"])
+    assert (values.loc[(values["problem"] == "P") & ~policy, "ranked"] == 1e-8).all()
+    assert stats.pairwise(values, "ref").set_index("problem").loc["P", "mark"] == "+"
+
+
+def test_the_rl_admittance_methods_are_the_registrys_policy_methods():
+    from harness import methods
+
+    names = ["ppo-admittance", "sac-admittance", "pso", "ppo", "cmaes", "mine", "no.such:Thing"]
+    variants = {"mine": {"method": "ppo-admittance", "tuner_share": 0.3}}
+    assert methods.policy_methods(names, variants) == {"ppo-admittance", "sac-admittance", "mine"}
+
+
 def test_iman_davenport_from_friedmans_chi2():
     from scipy.stats import f as f_dist
 
