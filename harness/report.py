@@ -44,8 +44,8 @@ import pandas as pd
 
 from harness import paper, plots, profiles, stats
 from harness import store as store_mod
-from harness.store import Store, atomic_write_csv, atomic_write_text, outside_selection, read_runs
 from harness.methods import policy_methods
+from harness.store import Store, atomic_write_csv, atomic_write_text, outside_selection, read_runs
 from harness.study import DEFAULT_REFERENCE
 
 
