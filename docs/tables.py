@@ -70,27 +70,29 @@ def rl_admittance(folder: Path) -> str:
 
 
 def rl_curves(folder: Path) -> str:
-    """The median over runs of the best J so far, at points of the budget, of each method of
-    ``rl-admittance`` and ``rl-admittance-long`` on exo."""
+    """The median over runs of the best J so far on exo, at points of the budget that the
+    studies' curves store (and at each study's budget), for each method of ``rl-admittance``
+    and ``rl-admittance-long``."""
     out = ["| study | method | " + " | ".join(f"{w:,} walks".replace(",", " ") for w in CHECKPOINTS)
-           + " |", "| --- | --- |" + " --- |" * len(CHECKPOINTS)]
+           + " | at the budget |", "| --- | --- |" + " --- |" * (len(CHECKPOINTS) + 1)]
     for name in ("rl-admittance", "rl-admittance-long"):
         curves = pd.read_csv(folder / name / "curves.csv")
         curves = curves[curves["problem"] == "exo"]
         for method, g in curves.groupby("method", sort=False):
+            budget = int(g["evaluations"].max())
             cells = []
-            for walks in CHECKPOINTS:
-                if walks > g["evaluations"].max():
-                    cells.append("–")
-                    continue
-                so_far = g[g["evaluations"] <= walks].groupby("run")["best"].last()
-                cells.append(f"{so_far.median():.4f}")
+            for walks in (*CHECKPOINTS, budget):
+                at = g[g["evaluations"] == walks]
+                cells.append(f"{at['best'].median():.4f}" if len(at) == g["run"].nunique()
+                             else "–")  # (a point this study's curves do not store)
+            cells[-1] += f" ({budget:,})".replace(",", " ")
             out.append(f"| {name} | {method} | " + " | ".join(cells) + " |")
     return "\n".join(out)
 
 
-#: the points of rl_curves, in walks (evaluations of exo)
-CHECKPOINTS = (1000, 2000, 3030, 6060, 9090)
+#: the points of rl_curves, in walks (evaluations of exo): points the studies' curves store
+#: (checkpoints_per_decade = 10: 10^(k/10), rounded)
+CHECKPOINTS = (1000, 1995, 2512, 5012, 7943)
 
 
 def bench(path: Path) -> str:

@@ -242,7 +242,6 @@ class _Episodes:
                     f"all episodes of a vector environment need the same Simulation.dt; "
                     f"scenario {scenario.name!r} has {scenario.sim.dt}, the others "
                     f"{self.control_dt / self.n_sub}")
-            self.n_sub = n_sub  # the only episode (or the first) sets the step count
         old = self.slot[i]
         if old >= 0:  # (first, so that its slot can take the new scenario)
             self._users[old] -= 1
@@ -253,6 +252,7 @@ class _Episodes:
                 self._users[old] += 1
             raise
         self._users[slot] += 1
+        self.n_sub = n_sub  # (the only episode, or the first, sets the step count)
         self.slot[i] = slot
         self.scenario[i] = scenario
         self.names[i] = scenario.name

@@ -467,9 +467,12 @@ def get(name: str, variants: Mapping[str, Mapping[str, Any]] | None = None) -> M
 def policy_methods(names, variants: Mapping[str, Mapping[str, Any]] | None = None) -> set[str]:
     """Those of ``names`` whose answer is not a point of the box (a learned policy, whose J
     the best constant's J* does not bound). A name that cannot be resolved here (a user's
-    method not importable now) counts as answering with a point, as user methods do."""
+    method not importable now) counts as answering with a point, as user methods do; a
+    user's ``package.module:Name`` is not imported for it."""
     out = set()
     for name in names:
+        if is_user_path(name) and name not in (variants or {}):
+            continue  # (a user's method answers with a point)
         try:
             entry = get(name, variants)
         except MethodError:

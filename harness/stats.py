@@ -91,6 +91,8 @@ def compared_values(usable: pd.DataFrame, ties_at_target: bool = True,
     value is at or below it and ``ties_at_target``; see the module docstring). The runs of the
     methods ``untied`` are ranked on their values as they are: f_opt is no optimum for them
     (a learned policy against the best constant's J*; :func:`harness.methods.policy_methods`).
+    The functions below that take ``usable`` call this with the default, tying every run, unless
+    they are given its result: pass them this function's frame when a study has such methods.
 
     Idempotent: a frame that already has ``value`` and ``ranked`` is returned as it is.
     """

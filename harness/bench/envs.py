@@ -114,7 +114,8 @@ def _bench_vector_kernel(b: Bench) -> None:
     from exo_env.envs import ExoAdmittanceVectorEnv
 
     s = b.settings
-    steps = 10
+    steps = 10  # control steps per round: none of them an episode's end (which the env
+    # restarts at the next step and the bare kernel does not), so rounds are short and many
     env = ExoAdmittanceVectorEnv(s.vec_envs)
     actions = np.random.default_rng(SEED).uniform(-1, 1, (steps, s.vec_envs, 3))
 
@@ -152,7 +153,7 @@ def _bench_vector_kernel(b: Bench) -> None:
         per_round = [100 * (e / k - 1) for e, k in zip(t_env, t_bare)]
         return 100.0 * (env_s / bare_s - 1.0), bare_s * 1e3 / steps, env_s / bare_s, per_round
 
-    rounds = max(20, 10 * s.repeats)
+    rounds = max(60, 30 * s.repeats)
     threads = numba.get_num_threads()
     what = (f"{steps} control steps of {s.vec_envs} envs x {{n_sub}} integration steps from a "
             f"seeded reset, env.step against _Episodes.advance at the same actions (set "

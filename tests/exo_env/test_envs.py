@@ -669,6 +669,24 @@ def test_a_scenario_that_fails_to_load_leaves_the_slot_counts_as_they_were(monke
     assert env._ep._users == before == [3]
 
 
+def test_a_lone_episode_whose_new_scenario_fails_to_load_keeps_its_step_count(monkeypatch):
+    from exo_env import envs
+
+    env = ExoAdmittanceVectorEnv(1)
+    env.reset(seed=0)
+    n_sub = env._ep.n_sub
+    fine = exo_env.SCENARIOS["nominal"].replace(sim__dt=5e-4)  # twice the integration steps
+    monkeypatch.setattr(envs, "PackedScenarios", lambda *a, **k: 1 / 0)
+    with pytest.raises(ZeroDivisionError):
+        env.reset(options={"scenario": fine})
+    assert env._ep.n_sub == n_sub and env._ep._state[6] == n_sub
+    monkeypatch.undo()
+    before = env.step(np.zeros((1, 3), np.float32))[0]  # it steps its old scenario as before
+    again = ExoAdmittanceVectorEnv(1)
+    again.reset(seed=0)
+    np.testing.assert_array_equal(before, again.step(np.zeros((1, 3), np.float32))[0])
+
+
 def test_vector_env_shares_packed_scenarios():
     env = ExoAdmittanceVectorEnv(16)
     env.reset(seed=0)
