@@ -42,7 +42,7 @@ How it is made fast:
   loads them from ``__pycache__``), ``error_model="numpy"`` (a division by zero gives inf for
   the safety supervisor to catch, instead of a branch that blocks vectorisation), and
   :func:`advance_batch` spreads the blocks over threads. An environment step is one call too
-  (:func:`env_step`): each block takes its actions, integrates, restarts and observes.
+  (:func:`step_kernel`): each block takes its actions, integrates, restarts and observes.
 
 The layout constants below index the packed parameter vector (:func:`exo_env.model.pack`), the
 state and the metrics. They live in this file on purpose: numba freezes globals into its cache,
@@ -925,7 +925,7 @@ def simulate_trace(adm, sp, table, active, trace, acc):
 
 
 # --- environment steps (the kernels of exo_env.envs) ---------------------------------------------
-#: rows of env_step's flags
+#: rows of the step kernel's flags
 F_TERMINATED, F_TRUNCATED, F_ENDED, F_STABLE = range(4)
 
 # One compiled call per step instead of a dozen numpy ones: done with numpy, mapping the actions
@@ -1022,14 +1022,15 @@ def observe(x, k, slot, tables, phase_rate, action, high, obs):
 
 @njit(cache=True)
 def _step_range(lo, hi, actions, restart, rewards, obs, flags, log_lo, log_span, action, x, k,
-                status, n_sub, adm, sp, tables, slot, acc, work, phase_rate, high, centre):
-    """:func:`env_step` of the episodes lo..hi−1 (at most LANES: one block, in ``work``, a row
-    of the workspace). Returns how many of them ended."""
+                status, n_sub, adm, sp, tables, slot, acc, work, phase_rate, high, centre,
+                no_trace):
+    """:func:`step_kernel` of the episodes lo..hi−1 (at most LANES: one block, in ``work``, a
+    row of the workspace; ``no_trace`` an empty trace). Returns how many of them ended."""
     _set_actions_range(actions, status, log_lo, log_span, action, adm, lo, hi)
     for i in range(lo, hi):
         rewards[i] = acc[i, M_J]
-    _advance_range(lo, hi, x, k, status, n_sub, adm, sp, tables, slot, True, acc,
-                   np.empty((0, N_TRACE)), work)
+    _advance_range(lo, hi, x, k, status, n_sub, adm, sp, tables, slot, True, acc, no_trace,
+                   work)
     n_ended = 0
     for i in range(lo, hi):
         rewards[i] -= acc[i, M_J]
@@ -1048,29 +1049,28 @@ def _step_range(lo, hi, actions, restart, rewards, obs, flags, log_lo, log_span,
 @njit(cache=True, parallel=True)
 def _step_blocks(actions, restart, rewards, obs, flags, log_lo, log_span, action, x, k, status,
                  n_sub, adm, sp, tables, slot, acc, work, phase_rate, high, centre):
-    """:func:`env_step` of more than one block, the blocks spread over the threads."""
+    """:func:`step_kernel` of more than one block, the blocks spread over the threads (one
+    parallel region: an array operation here would be a region of its own, numba parallelises
+    it)."""
     n = x.shape[0]
     _check_workspace(work, n)
     bad = first_bad_action(actions, status, 0, n)
     if bad >= 0:
         return bad, 0
-    # One parallel region only: np.zeros or .sum() here would each be another (numba turns
-    # them into parallel loops), and each costs a wake-up of the threads.
-    ended = np.empty((n + LANES - 1) // LANES, np.int64)
-    for b in prange(ended.shape[0]):
-        ended[b] = _step_range(b * LANES, min(n, (b + 1) * LANES), actions, restart, rewards,
-                               obs, flags, log_lo, log_span, action, x, k, status, n_sub, adm,
-                               sp, tables, slot, acc, work[b], phase_rate, high, centre)
+    no_trace = np.empty((0, N_TRACE))
     n_ended = 0
-    for b in range(ended.shape[0]):
-        n_ended += ended[b]
+    for b in prange((n + LANES - 1) // LANES):
+        n_ended += _step_range(b * LANES, min(n, (b + 1) * LANES), actions, restart, rewards,
+                               obs, flags, log_lo, log_span, action, x, k, status, n_sub, adm,
+                               sp, tables, slot, acc, work[b], phase_rate, high, centre,
+                               no_trace)
     return -1, n_ended
 
 
 @njit(cache=True)
 def _step_one_block(actions, restart, rewards, obs, flags, log_lo, log_span, action, x, k, status,
                     n_sub, adm, sp, tables, slot, acc, work, phase_rate, high, centre):
-    """:func:`env_step` of at most one block, on this thread."""
+    """:func:`step_kernel` of at most one block, on this thread."""
     n = x.shape[0]
     _check_workspace(work, n)
     bad = first_bad_action(actions, status, 0, n)
@@ -1078,31 +1078,23 @@ def _step_one_block(actions, restart, rewards, obs, flags, log_lo, log_span, act
         return bad, 0
     return -1, _step_range(0, n, actions, restart, rewards, obs, flags, log_lo, log_span, action,
                            x, k, status, n_sub, adm, sp, tables, slot, acc, work[0], phase_rate,
-                           high, centre)
+                           high, centre, np.empty((0, N_TRACE)))
 
 
 def step_kernel(n_episodes: int):
-    """The compiled kernel of :func:`env_step` for ``n_episodes`` episodes, for a caller that
-    steps the same episodes many times. Chosen in Python, for the reason
-    :func:`advance_batch` gives."""
-    return _step_one_block if n_episodes <= LANES else _step_blocks
-
-
-def env_step(actions, restart, rewards, obs, flags, log_lo, log_span, action, x, k, status, n_sub,
-             adm, sp, tables, slot, acc, work, phase_rate, high, centre):
-    """One control step of every episode: take the actions (:func:`set_actions`), advance
-    ``n_sub`` integration steps (:func:`advance_batch`), write each episode's reward −ΔJ (0 if
-    it was not running) into ``rewards``, restart the episodes flagged in ``restart`` (ended
-    ones: they are not advanced; action 0, admittance ``centre``), then write every observation
+    """The compiled kernel of one control step of ``n_episodes`` episodes, chosen in Python for
+    the reason :func:`advance_batch` gives. Called as ``kernel(actions, restart, rewards, obs,
+    flags, log_lo, log_span, action, x, k, status, n_sub, adm, sp, tables, slot, acc, work,
+    phase_rate, high, centre)``, it takes the actions (:func:`set_actions`), advances ``n_sub``
+    integration steps (:func:`advance_batch`), writes each episode's reward −ΔJ (0 if it was not
+    running) into ``rewards``, restarts the episodes flagged in ``restart`` (ended ones: they
+    are not advanced; action 0, admittance ``centre``), then writes every observation
     (:func:`observe`) into ``obs`` and the rows of ``flags`` (:data:`F_TERMINATED`: failed,
     :data:`F_TRUNCATED`: at its horizon, :data:`F_ENDED`: either, :data:`F_STABLE`: not
     failed). All of it block by block, the blocks spread over the threads as in
     :func:`advance_batch`. Returns (the first running episode whose action is not finite, or
-    −1 — then nothing changed; the number ended). The arguments after ``flags`` are the
-    episodes' state, in the order of ``exo_env.envs._Episodes``' kernel state."""
-    return step_kernel(x.shape[0])(actions, restart, rewards, obs, flags, log_lo, log_span,
-                                   action, x, k, status, n_sub, adm, sp, tables, slot, acc, work,
-                                   phase_rate, high, centre)
+    −1 — then nothing changed; the number ended)."""
+    return _step_one_block if n_episodes <= LANES else _step_blocks
 
 
 @njit(cache=True)

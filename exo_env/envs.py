@@ -9,7 +9,7 @@
   action is a parameter vector, the reward −J (a contextual bandit over patients).
 
 The physics is :mod:`exo_env.dynamics` (its docstring has the equations); a control step of
-the first two environments is one compiled call there (:func:`exo_env.dynamics.env_step`: map
+the first two environments is one compiled call there (:func:`exo_env.dynamics.step_kernel`: map
 the actions, integrate, reward, restart what an autoreset restarts, observe). Actions in
 [−1, 1] are mapped onto the parameter box log-uniformly by :func:`action_to_params` (inverse
 :func:`params_to_action`) — use them to feed a known parameter vector to an agent or to read a
@@ -192,7 +192,7 @@ class _Episodes:
         self._kernel_state()
 
     def _kernel_state(self):
-        """The state arguments of :func:`exo_env.dynamics.env_step`, in its order, held as one
+        """The state arguments of :func:`exo_env.dynamics.step_kernel`, in its order, held as one
         tuple: a step passes them without looking each one up. Made again whenever one of them
         is replaced (a new scenario slot, the step count)."""
         self._state = (self._log_lo, self._log_span, self.action, self.x, self.k, self.status,
@@ -302,7 +302,7 @@ class _Episodes:
             base, scale = self.residual
             a = np.clip(base + scale * a, -1.0, 1.0)
         # C-contiguous and writeable, as the kernels were compiled for: a transposed, strided
-        # or broadcast (read-only) array is another numba type, which would compile anew (~15 s)
+        # or broadcast (read-only) array is another numba type, which would compile anew
         flags = a.flags
         if not (flags.c_contiguous and flags.writeable):
             a = np.array(a, order="C")
@@ -653,7 +653,7 @@ class ExoAdmittanceVectorEnv(_ScenarioChoice, VectorEnv):
     """``num_envs`` copies of :class:`ExoAdmittanceEnv` stepped together.
 
     A step is one compiled call, parallel over blocks of episodes
-    (:func:`exo_env.dynamics.env_step`). Same arguments, spaces (batched), rewards and
+    (:func:`exo_env.dynamics.step_kernel`). Same arguments, spaces (batched), rewards and
     info keys as the single environment, and the semantics of Gymnasium's ``SyncVectorEnv``:
     next-step autoreset (the step after an episode ends resets it, returning its first
     observation with reward 0 and both flags False; the action is ignored), ``reset(seed=s)``

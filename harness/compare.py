@@ -29,7 +29,7 @@ import numpy as np
 import pandas as pd
 
 from harness import stats
-from harness.methods import policy_methods
+from harness.report import compared_runs
 from harness.store import Store, StoreError, read_runs
 
 KEY = ["problem", "method", "run"]
@@ -68,14 +68,9 @@ def conclusions(folder: str | Path) -> Conclusions:
         raise CompareError(str(exc)) from None
     if runs.empty:
         raise CompareError(f"{str(folder)!r} holds no runs")
-    methods = _ordered(settings.get("methods", []), runs["method"])
-    problems = _ordered([p["name"] for p in settings.get("problems", [])], runs["problem"])
-    reference = settings.get("reference")
-    if reference not in methods:
-        reference = "izoa" if "izoa" in methods else methods[0]
-    usable, _, _ = stats.split_runs(runs)
-    usable = stats.compared_values(usable, bool(settings.get("ties_at_target", True)),
-                                   untied=policy_methods(methods, settings.get("method")))
+    compared = compared_runs(runs, settings)
+    methods, problems, reference = compared.methods, compared.problems, compared.reference
+    usable = compared.usable
     pairs = stats.pairwise(usable, reference)
     wtl = stats.win_tie_loss(pairs)
     fried = stats.friedman(usable, methods)
@@ -246,8 +241,3 @@ def _max_relative(x: np.ndarray, y: np.ndarray) -> float:
         rel = np.where(x == y, 0.0, np.abs(y - x) / scale)
     rel = np.where(np.isnan(rel), np.inf, rel)  # (inf against a finite value)
     return float(rel.max())
-
-
-def _ordered(preferred: list[str], present: pd.Series) -> list[str]:
-    seen = list(dict.fromkeys(present))
-    return [x for x in preferred if x in seen] + [x for x in seen if x not in preferred]

@@ -46,7 +46,7 @@ from harness import paper, plots, profiles, stats
 from harness import store as store_mod
 from harness.methods import policy_methods
 from harness.store import Store, atomic_write_csv, atomic_write_text, outside_selection, read_runs
-from harness.study import DEFAULT_REFERENCE
+from harness.study import default_reference
 
 
 class ReportError(RuntimeError):
@@ -118,17 +118,10 @@ def _build(folder: Path, map_async, partial: bool) -> Path:
                          f"{_missing_text(missing, unreadable, planned)}. Run the study again "
                          "to complete it, or build the report anyway with --partial")
     _check_equal_budgets(runs)
-    methods = _ordered(settings.get("methods", []), runs["method"])
-    problems = _ordered([p["name"] for p in settings.get("problems", [])], runs["problem"])
+    compared = compared_runs(runs, settings)
+    methods, problems, reference = compared.methods, compared.problems, compared.reference
+    usable, failed, refused = compared.usable, compared.failed, compared.refused
     absent = [p["name"] for p in settings.get("problems", []) if p["name"] not in problems]
-    reference = settings.get("reference")
-    if reference not in methods:
-        reference = DEFAULT_REFERENCE if DEFAULT_REFERENCE in methods else methods[0]
-
-    usable, failed, refused = stats.split_runs(runs)
-    ties_at_target = bool(settings.get("ties_at_target", True))
-    usable = stats.compared_values(  # adds value, value_of, ranked
-        usable, ties_at_target, untied=policy_methods(methods, settings.get("method")))
     basis = stats.comparison_basis(usable)
     figures = folder / "figures"
     figures.mkdir(exist_ok=True)
@@ -194,7 +187,8 @@ def _build(folder: Path, map_async, partial: bool) -> Path:
     text = _Report(
         settings=settings, folder=folder, runs=runs, usable=usable, failed=failed,
         refused=refused, summary=summary, pairs=pairs, wtl=wtl, fried=fried, board=board,
-        reference=reference, methods=methods, problems=problems, basis=basis,
+        reference=reference, methods=methods, problems=problems, untied=compared.untied,
+        basis=basis,
         curve_of=curve_of, relative=relative, targets=anytime["targets"],
         fixed_budget=anytime["fixed_budget"], safety=anytime["safety"],
         convergence=convergence, boxes=boxes, cd=cd, ecdfs=anytime["paths"], table2=table2,
@@ -457,6 +451,34 @@ def _check_equal_budgets(runs: pd.DataFrame) -> None:
                 "would not be compared at equal budgets; re-run into a fresh folder")
 
 
+@dataclass
+class ComparedRuns:
+    """What a study's marks and ranks are computed from (:func:`compared_runs`)."""
+
+    methods: list[str]  # the study's order, then any other stored method
+    problems: list[str]
+    reference: str
+    usable: pd.DataFrame  # with stats.compared_values' value, value_of and ranked
+    failed: pd.DataFrame
+    refused: pd.DataFrame
+    untied: list[str]  # the methods answering with a policy: not tied at the optimum
+
+
+def compared_runs(runs: pd.DataFrame, settings: dict) -> ComparedRuns:
+    """The runs of a study folder (``runs``, its ``settings``) as the report compares them;
+    ``harness compare`` reads a folder through this too, so that both conclude alike."""
+    methods = _ordered(settings.get("methods", []), runs["method"])
+    problems = _ordered([p["name"] for p in settings.get("problems", [])], runs["problem"])
+    reference = settings.get("reference")
+    if reference not in methods:
+        reference = default_reference(methods)
+    free = policy_methods(methods, settings.get("method"))
+    untied = [m for m in methods if m in free]
+    usable, failed, refused = stats.split_runs(runs)
+    usable = stats.compared_values(usable, bool(settings.get("ties_at_target", True)), untied)
+    return ComparedRuns(methods, problems, reference, usable, failed, refused, untied)
+
+
 def _ordered(preferred: list[str], present: pd.Series) -> list[str]:
     seen = list(dict.fromkeys(present))
     return [p for p in preferred if p in seen] + [p for p in seen if p not in preferred]
@@ -539,6 +561,7 @@ class _Report:
     reference: str
     methods: list[str]
     problems: list[str]
+    untied: list[str]  # the methods whose runs are not tied at the optimum (ComparedRuns)
     basis: pd.DataFrame  # stats.comparison_basis: the value compared on each problem
     curve_of: dict[str, str]  # problem -> the curves.csv column its convergence figure draws
     relative: dict[str, float]  # problem -> f_opt of the problems reported as f - f_opt
@@ -575,12 +598,6 @@ class _Report:
             return []
         known = pd.to_numeric(self.usable["f_opt"], errors="coerce").notna()
         return list(self.usable.loc[known, "problem"])
-
-    @cached_property
-    def untied(self) -> list[str]:
-        """The methods whose runs are never tied at the optimum (stats.compared_values)."""
-        free = policy_methods(self.methods, self.settings.get("method"))
-        return [m for m in self.methods if m in free]
 
     @cached_property
     def tied(self) -> bool:

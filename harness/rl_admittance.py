@@ -330,7 +330,7 @@ def optimise(method: str, problem, log, *, seed: int, options: dict[str, Any],
         torch.set_num_threads(1)
         try:
             model, normalizer = _model(method, hp, kwargs, n_envs, counter, seed,
-                                       getattr(problem, "trial_counts", None))
+                                       problem.trial_counts)
 
             def evaluate():
                 J, x = evaluate_policy_J(model, normalizer, kwargs, task.scenarios)

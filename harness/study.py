@@ -46,6 +46,13 @@ AUTO_POP = "auto"
 AUTO_POP_RANGE = (4, 30)
 
 
+def default_reference(methods) -> str | None:
+    """The reference of a study that names none (or, read back, one it did not run): IZOA, the
+    paper's method, if it is among ``methods``, else the first of them (None: no methods)."""
+    methods = list(methods)
+    return DEFAULT_REFERENCE if DEFAULT_REFERENCE in methods else next(iter(methods), None)
+
+
 def auto_pop_size(budget: int) -> int:
     """The population ``pop_size = "auto"`` gives a run of ``budget`` evaluations:
     round(sqrt(budget)) clipped to AUTO_POP_RANGE, and never above the budget."""
@@ -278,8 +285,7 @@ def load(name_or_path: str = "default", methods: list[str] | None = None) -> Stu
         listed = [_method_name(m) for m in data["methods"]]
         reference = data.get("reference")
         if reference is None:
-            reference = DEFAULT_REFERENCE if DEFAULT_REFERENCE in listed else next(iter(listed),
-                                                                                   None)
+            reference = default_reference(listed)
         reference = _method_name(reference)
         keep = [reference] if reference in listed and reference not in methods else []
         data = {**data, "methods": keep + list(methods)}
@@ -515,7 +521,7 @@ def check(study: Study, *, problem_names: list[str]) -> Study:
             )
     reference = study.reference
     if reference is None:  # not given: the default, if the study runs it
-        reference = DEFAULT_REFERENCE if DEFAULT_REFERENCE in study.methods else study.methods[0]
+        reference = default_reference(study.methods)
     elif reference not in study.methods:  # given: it must be run
         raise StudyError(
             f"{where}: field 'reference' is {reference!r}, not one of the study's methods: "

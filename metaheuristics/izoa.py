@@ -77,13 +77,12 @@ class IZOA(ZOA):
         How often l, c2 and c3 of eqs 19-21 are drawn; the paper does not say. Default: once per
         zebra, as WOA, whose spiral inspired eq 19, draws l once per whale (A is then one
         spiral factor scaling the whole zebra); "per_dimension" draws them per coordinate, as
-        Mirjalili's sine-cosine code draws its r2, r3. Measured here (F1-F8, 30 + 2·30·300
-        evaluations): per dimension, IZOA falls far behind ZOA on F4 (about -5300 against
-        -6100), contrary to the paper's Table 2 (-12346); per zebra it comes close (about
-        -11800). That is weak evidence for the reading: F4's optimum lies on the box's main
-        diagonal (all coordinates equal), along which draws shared by a zebra's coordinates
-        move it; with F4's sign flipped in some coordinates, per zebra falls behind ZOA too
-        (a test checks it).
+        Mirjalili's sine-cosine code draws its r2, r3. On the paper's F4, per dimension IZOA
+        falls far behind ZOA, contrary to the paper's Table 2, and per zebra it comes close.
+        That is weak evidence for the reading: F4's optimum lies on the box's main diagonal
+        (all coordinates equal), along which draws shared by a zebra's coordinates move it;
+        with F4's sign flipped in some coordinates, per zebra falls behind ZOA too (a test
+        checks that).
     mutation_b : float, default 3.0
         b of eq 23, not given in the paper; 3 as in GAOT (Houck, Joines & Kay 1995).
     mutation_target : "S2" (default), "S1" or "both"
@@ -102,9 +101,9 @@ class IZOA(ZOA):
     levy_scale : "box" (default) or "position"
         x_max - x_min of eq 18, which the paper calls "the upper and lower bound in x_P": read as
         the search box U - L (the usual scaling of a Lévy step); "position" uses the largest
-        minus the smallest component of each zebra's x_P. Measured here: with "box" IZOA ends
-        behind ZOA on F1 and F2 (about 1e-128 against 1e-150 on F1), contrary to the paper's
-        Table 2; with "position" it reaches the paper's values (0 on F1, about 1e-224 on F2).
+        minus the smallest component of each zebra's x_P. With "box" IZOA ends behind ZOA on F1
+        and F2, contrary to the paper's Table 2; with "position" it reaches the paper's values
+        (the ``paper-table2`` and ``izoa-levy-position`` studies; docs/results.md).
 
     Readings where the paper is silent: r is drawn per zebra and per dimension, Ps and h once
     per zebra (pseudo-code line 10), l, c2, c3 as ``spiral_draw`` says; the mutation acts on

@@ -12,7 +12,7 @@ Figures (``--only`` takes the group names in brackets):
 
 [exo]     episodes/s of ``AdmittanceTask`` (nominal scenario, default horizon) on one core (numba
           threads = 1, one call on a seeded batch in the search box, after warm-up), against
-          the scipy reference (:mod:`exo_env.reference`, 2-3 episodes: ~2 s each); the same
+          the scipy reference (:mod:`exo_env.reference`, 2-3 episodes); the same
           batch with threads = cores, against one core. And (no target) one noisy trial of
           ``exo-hilo`` (``TrialTask``) against one deterministic evaluation, batches of 30.
 [env]     ``ExoAdmittance-v0`` steps/s, single env, against Gymnasium's ``Pendulum-v1`` (same
@@ -20,7 +20,7 @@ Figures (``--only`` takes the group names in brackets):
           reset on termination or truncation).
 [vector]  the native vector env (``vector_entry_point``), 64 envs, env-steps/s, against
           ``SyncVectorEnv`` of 64 of ours: 1 000 steps from a seeded reset (with autoreset:
-          about four episodes per env; the reset is under 1% of a native run), seeded actions.
+          about four episodes per env), seeded actions.
           With Stable-Baselines3 installed, also (no target) :class:`exo_env.sb3.ExoVecEnv`
           against SB3's ``DummyVecEnv`` of 64 single envs, what ``make_vec_env`` builds. And
           (no target) one process per core running the native vector env at once, as several
@@ -43,12 +43,11 @@ Figures (``--only`` takes the group names in brackets):
           thousand steps each, alternated, with the minutes a 3 030-walk run on ``exo`` would
           take at that rate (the issue's bound: 15 on one core).
 [study]   ``python -m harness run paper-table2 --runs 10`` (480 runs: all 8 problems x 6
-          methods, a third of the study's 30 runs; ``--study-runs 30`` for the whole study, about
-          twice the bench's time), in a temporary folder: ``--executor process --workers
-          <cores>`` against ``--executor serial``, whole commands (start-up, runs, report). At
-          this size the runs are ~90% of the serial time; the fixed part is measured next to
-          it (``python -m harness report`` alone, and an empty ``run`` with every run stored)
-          and given in the note with the machine's parallel capacity.
+          methods, a third of the study's 30 runs; ``--study-runs 30`` for the whole study), in a
+          temporary folder: ``--executor process --workers <cores>`` against ``--executor
+          serial``, whole commands (start-up, runs, report). The commands' fixed part is
+          measured next to them (``python -m harness report`` alone, and an empty ``run`` with
+          every run stored) and given in the note with the machine's parallel capacity.
 [fresh]   the first evaluation in a fresh process with a warm numba cache (after one warm-up
           process): import + construction + first J, and the process's total wall time.
 [machine] (always, first and last) how much parallelism the machine gives right now:
@@ -63,7 +62,7 @@ depends on how free the second core is) and the ratio to ``SyncVectorEnv`` are r
 it.
 
 ``--quick`` (about 30 s) shrinks batches, repeats and the study; its figures are a smoke test,
-not the measurement; the full bench takes about 2 minutes on 2 cores. Exit status: 0 every
+not the measurement (docs/performance.md gives the full bench's time). Exit status: 0 every
 target met, 1 a target missed or a figure could not be measured (the table says which), 2 a bad
 flag; with ``--quick``, a missed target (the table still marks it) does not make it 1.
 

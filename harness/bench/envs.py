@@ -117,13 +117,14 @@ def _bench_vector_kernel(b: Bench) -> None:
     steps = 10  # control steps per round: none of them an episode's end (which the env
     # restarts at the next step and the bare kernel does not), so rounds are short and many
     env = ExoAdmittanceVectorEnv(s.vec_envs)
-    actions = np.random.default_rng(SEED).uniform(-1, 1, (steps, s.vec_envs, 3))
+    actions = np.random.default_rng(SEED).uniform(-1, 1, (steps, s.vec_envs, 3)).astype(
+        np.float32)  # (as an agent's, and converted before either side is timed)
 
     def stepped():
         env.reset(seed=SEED)
         start = time.perf_counter()
         for a in actions:
-            env.step(a.astype(np.float32))
+            env.step(a)
         return time.perf_counter() - start
 
     def bare():
@@ -131,7 +132,7 @@ def _bench_vector_kernel(b: Bench) -> None:
         env.reset(seed=SEED)
         episodes, elapsed = env._ep, 0.0
         for a in actions:
-            episodes.set_actions(a.astype(np.float32))
+            episodes.set_actions(a)
             start = time.perf_counter()
             episodes.advance(episodes.n_sub)
             elapsed += time.perf_counter() - start

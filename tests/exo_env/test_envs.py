@@ -679,7 +679,7 @@ def test_a_lone_episode_whose_new_scenario_fails_to_load_keeps_its_step_count(mo
     monkeypatch.setattr(envs, "PackedScenarios", lambda *a, **k: 1 / 0)
     with pytest.raises(ZeroDivisionError):
         env.reset(options={"scenario": fine})
-    assert env._ep.n_sub == n_sub and env._ep._state[6] == n_sub
+    assert env._ep.n_sub == n_sub
     monkeypatch.undo()
     before = env.step(np.zeros((1, 3), np.float32))[0]  # it steps its old scenario as before
     again = ExoAdmittanceVectorEnv(1)

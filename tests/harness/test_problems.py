@@ -30,7 +30,7 @@ def test_an_exo_problems_weights_reach_the_task():
     for spec in (table, listed):
         problem = problems.build(spec)
         assert problem.evaluate.task.weights == Weights(rho_error=10.0)
-    x = np.array([[2.0, 12.0, 52.0]])  # the seed's optimum, where both terms count
+    x = np.array([[2.0, 12.0, 52.0]])  # the paper's optimum, where both terms count
     default = problems.build(problems.resolve("exo")).evaluate(x)
     assert problems.build(table).evaluate(x)[0] < default[0]  # half the error term's weight
 
