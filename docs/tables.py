@@ -92,7 +92,7 @@ def rl_curves(folder: Path) -> str:
 
 #: the points of rl_curves, in walks (evaluations of exo): points the studies' curves store
 #: (checkpoints_per_decade = 10: 10^(k/10), rounded)
-CHECKPOINTS = (1000, 1995, 2512, 5012, 7943)
+CHECKPOINTS = (1000, 1995, 2512, 5012, 6310, 7943)
 
 
 def bench(path: Path) -> str:
